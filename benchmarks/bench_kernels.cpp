@@ -1,0 +1,159 @@
+// Per-kernel and skip-transformer benchmarks at the paper's size (d 256, 4 heads, ff 1024, 9 blocks),
+// random (synthetic) weights. GFLOP/s counters use analytic FLOP counts (2 per multiply-add of the GEMMs;
+// element-wise work is not counted). Threads: OMP_NUM_THREADS (Eigen and bpc's OpenMP loops).
+//   ./build/bench_kernels --benchmark_min_time=0.05
+#include <benchmark/benchmark.h>
+
+#include "bpc/nn/nn.hpp"
+
+using namespace bpc;
+using namespace bpc::nn;
+
+namespace {
+
+constexpr std::int64_t kD = 256, kHeads = 4, kFF = 1024, kLayers = 9;
+constexpr std::int64_t kFrames = 196, kMemory = 16, kTokens = 18;
+
+void set_flops(benchmark::State& state, double flops) {
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+double mha_flops(double tq, double tk, double d, bool cross) {
+  const double proj = cross ? 2 * tq * d * d + 2 * tk * d * 2 * d : 2 * tq * d * 3 * d;
+  return proj + 4 * tq * tk * d + 2 * tq * d * d;
+}
+double layer_flops(double t, double tk, bool decoder) {
+  return mha_flops(t, t, kD, false) + (decoder ? mha_flops(t, tk, kD, true) : 0) + 4 * t * kD * kFF;
+}
+double skip_flops(double t, double tk, bool decoder) {
+  return kLayers * layer_flops(t, tk, decoder) + (kLayers - 1) / 2 * 2 * t * 2 * kD * kD;
+}
+
+// Eigen sgemm at the shapes that dominate the pipeline: the machine's reference rate.
+void BM_SgemmEigen(benchmark::State& state) {
+  const Eigen::Index m = state.range(0), k = state.range(1), n = state.range(2);
+  Mat a = Mat::Random(m, k), b = Mat::Random(k, n), c(m, n);
+  for (auto _ : state) {
+    c.noalias() = a * b;
+    benchmark::DoNotOptimize(c.data());
+  }
+  set_flops(state, 2.0 * m * k * n);
+}
+BENCHMARK(BM_SgemmEigen)->Args({256, 1024, 256})->Args({196, 256, 1024})->Args({196, 1024, 256})->Args({18, 256, 1024});
+
+void BM_Linear(benchmark::State& state) {
+  const std::int64_t t = state.range(0), in = state.range(1), out = state.range(2);
+  Linear lin(WeightMap::synthetic(1), in, out);
+  Mat x = Mat::Random(t, in), y;
+  for (auto _ : state) {
+    lin.forward(x, y);
+    benchmark::DoNotOptimize(y.data());
+  }
+  set_flops(state, 2.0 * t * in * out);
+}
+BENCHMARK(BM_Linear)->Args({kFrames, kD, kFF})->Args({kFrames, kFF, kD})->Args({kTokens, kD, kFF});
+
+void BM_LayerNorm(benchmark::State& state) {
+  LayerNorm ln(WeightMap::synthetic(2), kD);
+  Mat x = Mat::Random(kFrames, kD);
+  for (auto _ : state) {
+    ln.forward_(x);
+    benchmark::DoNotOptimize(x.data());
+  }
+  state.counters["Melem/s"] = benchmark::Counter(kFrames * kD * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_LayerNorm);
+
+template <void (*F)(Mat&)>
+void BM_Activation(benchmark::State& state) {
+  const Mat x0 = Mat::Random(kFrames, kFF);
+  Mat x = x0;
+  for (auto _ : state) {
+    x = x0;
+    F(x);
+    benchmark::DoNotOptimize(x.data());
+  }
+  state.counters["Melem/s"] = benchmark::Counter(kFrames * kFF * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_Activation<gelu_>)->Name("BM_Gelu");
+BENCHMARK(BM_Activation<silu_>)->Name("BM_Silu");
+BENCHMARK(BM_Activation<elu_>)->Name("BM_Elu");
+
+void BM_Softmax(benchmark::State& state) {
+  const Mat x0 = Mat::Random(kFrames, kFrames);
+  Mat x = x0;
+  for (auto _ : state) {
+    x = x0;
+    softmax_rows_(x, 0.125f);
+    benchmark::DoNotOptimize(x.data());
+  }
+  state.counters["Melem/s"] = benchmark::Counter(kFrames * kFrames * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_Softmax);
+
+void BM_SelfAttention(benchmark::State& state) {
+  const std::int64_t t = state.range(0);
+  MultiheadAttention mha(WeightMap::synthetic(3), kD, kHeads);
+  MultiheadAttention::Scratch s;
+  Mat x = Mat::Random(t, kD), y;
+  for (auto _ : state) {
+    mha.self_forward(x, nullptr, y, s);
+    benchmark::DoNotOptimize(y.data());
+  }
+  set_flops(state, mha_flops(t, t, kD, false));
+}
+BENCHMARK(BM_SelfAttention)->Arg(kFrames)->Arg(kTokens);
+
+void BM_CrossAttention(benchmark::State& state) {
+  MultiheadAttention mha(WeightMap::synthetic(4), kD, kHeads);
+  MultiheadAttention::Scratch s;
+  Mat x = Mat::Random(kFrames, kD), mem = Mat::Random(kMemory, kD), y;
+  for (auto _ : state) {
+    mha.cross_forward(x, mem, nullptr, y, s);
+    benchmark::DoNotOptimize(y.data());
+  }
+  set_flops(state, mha_flops(kFrames, kMemory, kD, true));
+}
+BENCHMARK(BM_CrossAttention);
+
+// Conv1d: the phase extractor's first conv (66 velocity channels -> 22, kernel 41 over 41 frames,
+// padding 20) and a small-kernel phase-encoder conv (20 -> 256, kernel 3, padding 1 over 196 frames).
+void BM_Conv1d(benchmark::State& state) {
+  const std::int64_t cin = state.range(0), cout = state.range(1), k = state.range(2), t = state.range(3);
+  Conv1d conv(WeightMap::synthetic(5), cin, cout, k, 1, k / 2);
+  Conv1d::Scratch s;
+  Mat x = Mat::Random(t, cin), y;
+  for (auto _ : state) {
+    conv.forward(x, y, s);
+    benchmark::DoNotOptimize(y.data());
+  }
+  set_flops(state, 2.0 * conv.out_len(t) * cout * cin * k);
+}
+BENCHMARK(BM_Conv1d)->Args({66, 22, 41, 41})->Args({20, 256, 3, kFrames});
+
+void BM_SkipTransformer(benchmark::State& state) {
+  const bool decoder = state.range(0) != 0;
+  const std::int64_t t = decoder ? kFrames : kTokens;
+  SkipTransformerConfig c;
+  c.d_model = kD;
+  c.n_heads = kHeads;
+  c.ff_size = kFF;
+  c.n_layers = kLayers;
+  c.decoder = decoder;
+  SkipTransformer st(WeightMap::synthetic(6), c);
+  SkipTransformer::Scratch s;
+  const Mat x0 = Mat::Random(t, kD), mem = Mat::Random(kMemory, kD);
+  Mat x;
+  for (auto _ : state) {
+    x = x0;
+    st.forward_(x, decoder ? &mem : nullptr, nullptr, nullptr, nullptr, nullptr, s);
+    benchmark::DoNotOptimize(x.data());
+  }
+  set_flops(state, skip_flops(t, kMemory, decoder));
+  state.SetLabel(decoder ? "decoder 196 frames, 16 memory" : "encoder 18 tokens");
+}
+BENCHMARK(BM_SkipTransformer)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

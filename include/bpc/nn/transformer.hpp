@@ -1,0 +1,179 @@
+// bpc/nn/transformer.hpp - post-norm transformer layers and the MLD / MotionLCM skip transformer.
+#pragma once
+
+#include <vector>
+
+#include "bpc/core/tensor.hpp"
+#include "bpc/core/weights.hpp"
+#include "bpc/nn/activations.hpp"
+#include "bpc/nn/attention.hpp"
+#include "bpc/nn/layer_norm.hpp"
+#include "bpc/nn/linear.hpp"
+
+namespace bpc::nn {
+
+/// One post-norm transformer layer; EncoderLayer and DecoderLayer fix `decoder`.
+///   encoder: x = norm1(x + self_attn(x)); x = norm2(x + linear2(gelu(linear1(x))))
+///   decoder: x = norm1(x + self_attn(x)); x = norm2(x + cross_attn(x, memory)); x = norm3(x + ff(x))
+/// Parameter names as bpc_ref.nn.EncoderLayer / DecoderLayer.
+class TransformerLayer {
+ public:
+  /// Buffers shared by every layer of a stack (one call at a time).
+  struct Scratch {
+    MultiheadAttention::Scratch attn;
+    Mat a;  ///< [T, d] sub-layer output
+    Mat h;  ///< [T, ff] feed-forward hidden
+  };
+
+  TransformerLayer() = default;
+  /// Loads the layer from `w` scoped to it (e.g. w.scope("input_blocks.0.")).
+  TransformerLayer(WeightMap w, std::int64_t d_model, std::int64_t n_heads, std::int64_t ff_size, bool decoder)
+      : decoder_(decoder),
+        self_attn_(w.scope("self_attn."), d_model, n_heads),
+        norm1_(w.scope("norm1."), d_model),
+        linear1_(w.scope("linear1."), d_model, ff_size),
+        linear2_(w.scope("linear2."), ff_size, d_model),
+        norm2_(w.scope("norm2."), d_model) {
+    if (decoder) {
+      cross_attn_ = MultiheadAttention(w.scope("cross_attn."), d_model, n_heads);
+      norm3_ = LayerNorm(w.scope("norm3."), d_model);
+    }
+  }
+
+  /// Runs the layer on x [T, d] in place. `memory` [Tk, d] is required by decoder layers and ignored by
+  /// encoder layers; masks are nullable (nonzero = padded): `key_padding_mask` over x's rows,
+  /// `memory_key_padding_mask` over memory's rows.
+  void forward_(Mat& x, const Mat* memory, const Mask* key_padding_mask, const Mask* memory_key_padding_mask,
+                Scratch& s) const {
+    self_attn_.self_forward(x, key_padding_mask, s.a, s.attn);
+    x += s.a;
+    norm1_.forward_(x);
+    const LayerNorm* ff_norm = &norm2_;
+    if (decoder_) {
+      BPC_CHECK(memory != nullptr, "DecoderLayer: memory is required");
+      cross_attn_.cross_forward(x, *memory, memory_key_padding_mask, s.a, s.attn);
+      x += s.a;
+      norm2_.forward_(x);
+      ff_norm = &norm3_;
+    }
+    linear1_.forward(x, s.h);
+    gelu_(s.h);
+    linear2_.forward(s.h, s.a);
+    x += s.a;
+    ff_norm->forward_(x);
+  }
+
+  bool is_decoder() const { return decoder_; }
+
+ private:
+  bool decoder_ = false;
+  MultiheadAttention self_attn_;
+  LayerNorm norm1_;
+  Linear linear1_, linear2_;
+  LayerNorm norm2_;
+  MultiheadAttention cross_attn_;  // decoder only
+  LayerNorm norm3_;                // decoder only
+};
+
+/// bpc_ref.nn.EncoderLayer: self_attn, norm1, linear1, linear2, norm2.
+struct EncoderLayer : TransformerLayer {
+  EncoderLayer(WeightMap w, std::int64_t d_model, std::int64_t n_heads, std::int64_t ff_size)
+      : TransformerLayer(std::move(w), d_model, n_heads, ff_size, false) {}
+};
+
+/// bpc_ref.nn.DecoderLayer: self_attn, norm1, cross_attn, norm2, linear1, linear2, norm3.
+struct DecoderLayer : TransformerLayer {
+  DecoderLayer(WeightMap w, std::int64_t d_model, std::int64_t n_heads, std::int64_t ff_size)
+      : TransformerLayer(std::move(w), d_model, n_heads, ff_size, true) {}
+};
+
+/// Sizes of a skip transformer (from the model's config.json, never constants).
+struct SkipTransformerConfig {
+  std::int64_t d_model = 256;
+  std::int64_t n_heads = 4;
+  std::int64_t ff_size = 1024;
+  std::int64_t n_layers = 9;  ///< odd: (n-1)/2 input blocks, a middle block, (n-1)/2 output blocks
+  bool decoder = false;       ///< decoder layers (cross-attention to memory) instead of encoder layers
+  bool final_norm = true;     ///< a final LayerNorm `norm`
+};
+
+/// bpc_ref.nn.SkipTransformer: `input_blocks.{i}`, `middle_block`, `output_blocks.{i}`, `linear_blocks.{i}`
+/// (Linear(2d -> d) on cat(x, popped skip)), optional `norm`. Block index l = 0..n_layers-1 runs the input
+/// blocks, the middle block, then the output blocks; a ControlNet residual r[l] is added to block l's output
+/// (for input blocks before the skip is pushed).
+class SkipTransformer {
+ public:
+  /// Buffers for one forward at a time (per thread / per context).
+  struct Scratch {
+    TransformerLayer::Scratch layer;
+    std::vector<Mat> skips;  ///< the skip stack, (n_layers - 1) / 2 entries
+    Mat fused;               ///< [T, d] output of a linear block
+  };
+
+  SkipTransformer() = default;
+  /// Loads every block from `w` scoped to this module (e.g. w.scope("denoiser.")).
+  SkipTransformer(WeightMap w, const SkipTransformerConfig& c) : cfg_(c) {
+    BPC_CHECK(c.n_layers >= 1 && c.n_layers % 2 == 1, "SkipTransformer '", w.prefix(),
+              "': needs an odd number of layers, got ", c.n_layers);
+    const std::int64_t n_side = (c.n_layers - 1) / 2;
+    auto layer = [&](const std::string& p) {
+      return TransformerLayer(w.scope(p), c.d_model, c.n_heads, c.ff_size, c.decoder);
+    };
+    for (std::int64_t i = 0; i < n_side; ++i) input_.push_back(layer("input_blocks." + std::to_string(i) + "."));
+    middle_ = layer("middle_block.");
+    for (std::int64_t i = 0; i < n_side; ++i) {
+      output_.push_back(layer("output_blocks." + std::to_string(i) + "."));
+      linear_.emplace_back(w.scope("linear_blocks." + std::to_string(i) + "."), 2 * c.d_model, c.d_model);
+    }
+    if (c.final_norm) norm_ = LayerNorm(w.scope("norm."), c.d_model);
+  }
+
+  /// Runs the stack on x [T, d] in place.
+  /// - memory [Tk, d]: cross-attention input (decoder variant; ignored by the encoder variant).
+  /// - key_padding_mask (T entries) / memory_key_padding_mask (Tk entries): nullable, nonzero = padded.
+  /// - residuals: nullable; n_layers matrices, each [T, d] or empty (= no residual for that block).
+  /// - blocks: nullable; receives the n_layers block outputs (after their residuals, before the final norm).
+  void forward_(Mat& x, const Mat* memory, const Mask* key_padding_mask, const Mask* memory_key_padding_mask,
+                const std::vector<Mat>* residuals, std::vector<Mat>* blocks, Scratch& s) const {
+    BPC_CHECK(x.cols() == cfg_.d_model, "SkipTransformer: input has ", x.cols(), " columns, expected ", cfg_.d_model);
+    if (residuals) {
+      BPC_CHECK(static_cast<std::int64_t>(residuals->size()) == cfg_.n_layers, "SkipTransformer: got ",
+                residuals->size(), " residuals for ", cfg_.n_layers, " blocks");
+      for (const Mat& r : *residuals)
+        BPC_CHECK(r.size() == 0 || (r.rows() == x.rows() && r.cols() == x.cols()), "SkipTransformer: residual is [",
+                  r.rows(), ", ", r.cols(), "], expected [", x.rows(), ", ", x.cols(), "]");
+    }
+    if (blocks && static_cast<std::int64_t>(blocks->size()) != cfg_.n_layers) blocks->resize(cfg_.n_layers);
+    if (s.skips.size() != input_.size()) s.skips.resize(input_.size());
+    std::int64_t l = 0;
+    auto finish_block = [&](std::int64_t idx) {
+      if (residuals && (*residuals)[idx].size()) x += (*residuals)[idx];
+      if (blocks) (*blocks)[idx] = x;
+    };
+    for (size_t i = 0; i < input_.size(); ++i, ++l) {
+      input_[i].forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
+      finish_block(l);
+      s.skips[i] = x;
+    }
+    middle_.forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
+    finish_block(l++);
+    for (size_t i = 0; i < output_.size(); ++i, ++l) {
+      linear_[i].forward_concat(x, s.skips[input_.size() - 1 - i], s.fused);
+      x.swap(s.fused);
+      output_[i].forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
+      finish_block(l);
+    }
+    if (cfg_.final_norm) norm_.forward_(x);
+  }
+
+  const SkipTransformerConfig& config() const { return cfg_; }
+
+ private:
+  SkipTransformerConfig cfg_;
+  std::vector<TransformerLayer> input_, output_;
+  TransformerLayer middle_;
+  std::vector<Linear> linear_;
+  LayerNorm norm_;
+};
+
+}  // namespace bpc::nn

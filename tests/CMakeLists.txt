@@ -1,0 +1,25 @@
+# One list of test sources per binary; add a new test file to the list of the binary it belongs to.
+# Core / format tests are cheap to compile; the nn and model tests include the Eigen-heavy kernels.
+include(GoogleTest)
+
+set(BPC_CORE_TEST_SOURCES
+  test_npz.cpp
+  test_weights.cpp
+  test_config.cpp
+)
+set(BPC_NN_TEST_SOURCES
+  test_nn.cpp
+  test_transformer.cpp
+)
+
+function(bpc_add_test_binary name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE bpc bpc_warnings GTest::gtest GTest::gtest_main GTest::gmock)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+endfunction()
+
+bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
+bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
+bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp)

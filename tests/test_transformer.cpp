@@ -1,0 +1,118 @@
+// Transformer layers and skip transformers against golden files. Deeper stacks accumulate float32 rounding
+// through post-norm layers: tol 2e-5 for one layer, 5e-5 for 5-block stacks, per element
+// |got - ref| <= tol * (1 + |ref|).
+#include <gtest/gtest.h>
+
+#include "bpc/nn/nn.hpp"
+#include "golden.hpp"
+
+using namespace bpc;
+using namespace bpc::nn;
+using bpc::test::expect_close;
+using bpc::test::Golden;
+
+namespace {
+constexpr int D = 32, H = 4, FF = 64;
+}
+
+TEST(GoldenTransformer, EncoderLayer) {
+  Golden g("encoder_layer");
+  WeightMap w = g.weights();
+  EncoderLayer layer(w, D, H, FF);
+  w.finish();
+  TransformerLayer::Scratch s;
+  Mat x = g.in("x");
+  const Mask m = g.mask("mask");
+  layer.forward_(x, nullptr, &m, nullptr, s);
+  expect_close(x, g, "y", 2e-5);
+}
+
+TEST(GoldenTransformer, DecoderLayer) {
+  Golden g("decoder_layer");
+  WeightMap w = g.weights();
+  DecoderLayer layer(w, D, H, FF);
+  w.finish();
+  TransformerLayer::Scratch s;
+  Mat x = g.in("x");
+  const Mat mem = g.in("memory");
+  const Mask mm = g.mask("memory_mask");
+  layer.forward_(x, &mem, nullptr, &mm, s);
+  expect_close(x, g, "y", 2e-5);
+  EXPECT_THROW(layer.forward_(x, nullptr, nullptr, nullptr, s), Error);
+}
+
+namespace {
+
+void run_skip(const char* name, bool decoder, bool final_norm) {
+  Golden g(name);
+  SkipTransformerConfig c;
+  c.d_model = D;
+  c.n_heads = H;
+  c.ff_size = FF;
+  c.n_layers = 5;
+  c.decoder = decoder;
+  c.final_norm = final_norm;
+  WeightMap w = g.weights();
+  SkipTransformer st(w, c);
+  w.finish();
+  SkipTransformer::Scratch s;
+  const Mat x0 = g.in("x");
+  const Mask m = g.mask("mask");
+  Mat mem;
+  Mask mm;
+  if (decoder) {
+    mem = g.in("memory");
+    mm = g.mask("memory_mask");
+  }
+  std::vector<Mat> res(c.n_layers);
+  for (int l = 0; l < c.n_layers; ++l)
+    if (g.has_in("residual." + std::to_string(l))) res[l] = g.in("residual." + std::to_string(l));
+  std::vector<Mat> blocks;
+  // Twice with the same scratch: the second call reuses the buffers and must give the same result.
+  for (int rep = 0; rep < 2; ++rep) {
+    Mat x = x0;
+    st.forward_(x, decoder ? &mem : nullptr, &m, decoder ? &mm : nullptr, &res, &blocks, s);
+    expect_close(x, g, "y", 5e-5);
+    ASSERT_EQ(blocks.size(), 5u);
+    for (int l = 0; l < c.n_layers; ++l) expect_close(blocks[l], g, "block." + std::to_string(l), 5e-5);
+  }
+  Mat x = x0;
+  st.forward_(x, decoder ? &mem : nullptr, &m, decoder ? &mm : nullptr, nullptr, nullptr, s);
+  expect_close(x, g, "y_plain", 5e-5);
+  std::vector<Mat> short_res(2);
+  EXPECT_THROW(st.forward_(x, decoder ? &mem : nullptr, &m, nullptr, &short_res, nullptr, s), Error);
+}
+
+}  // namespace
+
+// Encoder variant (ControlNet / VAE encoder): padding mask, residuals with block 1 absent, no final norm.
+TEST(GoldenTransformer, SkipEncoder) { run_skip("skip_encoder", false, false); }
+// Decoder variant (VAE decoder): frame mask, memory with mask, residuals on every block, final norm.
+TEST(GoldenTransformer, SkipDecoder) { run_skip("skip_decoder", true, true); }
+
+TEST(Transformer, SkipNeedsOddLayers) {
+  SkipTransformerConfig c;
+  c.n_layers = 4;
+  EXPECT_THROW(SkipTransformer(WeightMap::synthetic(1), c), Error);
+}
+
+// Result must not depend on the thread count beyond float rounding (heads are independent; Eigen's GEMM
+// splits output blocks): compare 1 and 2 threads on a paper-width layer (exactness expected, tol 1e-6).
+TEST(Transformer, ThreadCountIndependent) {
+  SkipTransformerConfig c;
+  c.d_model = 64;
+  c.n_heads = 4;
+  c.ff_size = 128;
+  c.n_layers = 3;
+  c.decoder = true;
+  SkipTransformer st(WeightMap::synthetic(11), c);
+  SkipTransformer::Scratch s;
+  const Mat x0 = Mat::Random(50, 64), mem = Mat::Random(8, 64);
+  Mat a = x0, b = x0;
+  Eigen::setNbThreads(1);
+  st.forward_(a, &mem, nullptr, nullptr, nullptr, nullptr, s);
+  Eigen::setNbThreads(2);
+  st.forward_(b, &mem, nullptr, nullptr, nullptr, nullptr, s);
+  Eigen::setNbThreads(0);
+  EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-6f);
+}

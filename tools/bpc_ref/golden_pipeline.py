@@ -1,0 +1,298 @@
+"""Golden cases of the non-network pipeline: RNG, noise schedule, samplers, phase manifold and edits,
+skeleton features and BVH (float64 references; see docs/pipeline.md).
+
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden_pipeline [--out data/golden] [--only NAME ...]
+
+Cases (registered with bpc_ref.golden.case, so `python -m bpc_ref.golden` runs them too when this module
+is listed in golden.EXTRA_MODULES):
+    pipeline_rng        SplitMix64 words and Box-Muller normals for a few seeds
+    pipeline_schedule   alphas_cumprod, DDIM / LCM timesteps, LCM boundary coefficients
+    pipeline_sampler    DDIM / LCM (1, 2, 4 steps) / flow on a toy predictor, noise from the RNG
+    pipeline_phase      random A, F, S, B; manifold with / without B; every edit kind (raw case: also writes
+                        pipeline_phase.json with the edit lists and the parser cases)
+    pipeline_skeleton   a SYNTHETIC Bandai-hierarchy BVH (pipeline_synthetic.bvh, 30 fps) -> motion ->
+                        features, and features -> positions / rotations (raw case)
+No real motion data and nothing derived from it is written.
+"""
+import argparse
+import json
+import math
+import os
+
+import numpy as np
+import torch
+
+from bpc_ref import golden
+from bpc_ref import phase as ph
+from bpc_ref import schedule as sc
+from bpc_ref.rng import Rng
+
+case = golden.case
+MY_CASES = ["pipeline_rng", "pipeline_schedule", "pipeline_sampler", "pipeline_phase", "pipeline_skeleton"]
+
+
+def _i64(u):
+    """uint64 -> the int64 with the same bits (npz has no uint64 reader on the C++ side)."""
+    return u - (1 << 64) if u >= (1 << 63) else u
+
+
+# ------------------------------------------------------------------------------------------------ rng
+RNG_SEEDS = [0, 1, 7, 12345, (1 << 64) - 1]
+
+
+@case("pipeline_rng")
+def _rng():
+    out = {"seeds": np.array([_i64(s) for s in RNG_SEEDS], dtype=np.int64)}
+    for i, s in enumerate(RNG_SEEDS):
+        r = Rng(s)
+        out["u64.%d" % i] = np.array([_i64(r.next_u64()) for _ in range(4)], dtype=np.int64)
+        r = Rng(s)
+        out["uniform.%d" % i] = np.array([r.uniform() for _ in range(4)], dtype=np.float64)
+        r = Rng(s)
+        # two calls: an odd count (drops the last sine) then an even one
+        out["normal7.%d" % i] = r.normal(7)
+        out["normal4.%d" % i] = r.normal(4)
+    r = Rng(2024)
+    out["normal_big"] = r.normal(4096)
+    return out
+
+
+# ------------------------------------------------------------------------------------------- schedule
+@case("pipeline_schedule")
+def _schedule():
+    s = sc.DDPMSchedule()
+    bound = np.array([sc.lcm_boundary(t) for t in (0, 1, 299, 399, 699, 799, 999)], dtype=np.float64)
+    return {"alphas_cumprod": s.alphas_cumprod.numpy(),
+            "ddim50": np.array(sc.ddim_timesteps(50), dtype=np.int64),
+            "ddim10": np.array(sc.ddim_timesteps(10), dtype=np.int64),
+            "ddim7": np.array(sc.ddim_timesteps(7), dtype=np.int64),
+            "lcm_boundary_t": np.array([0, 1, 299, 399, 699, 799, 999], dtype=np.int64),
+            "lcm_boundary": bound}
+
+
+# ------------------------------------------------------------------------------------------- samplers
+SAMPLER_ROWS, SAMPLER_COLS = 4, 6
+
+
+def toy_predictor(params, tscale):
+    """eps = tanh(z W^T + b t tscale), one (W, b) for the conditional and one for the unconditional call."""
+    def fn(z, t, cond=True):
+        w, b = params["Wc"] if cond else params["Wu"], params["bc"] if cond else params["bu"]
+        return torch.tanh(z @ w.T + b * (float(t) * tscale))
+    return fn
+
+
+@case("pipeline_sampler")
+def _sampler():
+    g = golden.generator("pipeline_sampler")
+    d = SAMPLER_COLS
+    p = {"Wc": golden.randn(g, d, d, scale=0.5), "bc": golden.randn(g, d, scale=0.5),
+         "Wu": golden.randn(g, d, d, scale=0.5), "bu": golden.randn(g, d, scale=0.5)}
+    out = {k: golden.f32(v) for k, v in p.items()}
+    s = sc.DDPMSchedule()
+    n = SAMPLER_ROWS * d
+
+    def noise(rng):
+        return torch.from_numpy(rng.normal(n)).double().reshape(SAMPLER_ROWS, d)
+
+    eps = toy_predictor(p, 1.0 / 1000.0)
+    for steps, guid in ((10, 7.5), (5, 1.0)):
+        rng = Rng(11)
+        z = noise(rng)
+        out["ddim.%d.z" % steps] = golden.f32(z)
+        out["ddim.%d.out" % steps] = golden.f64(sc.ddim_sample(eps, z, s, num_steps=steps, guidance=guid))
+    for steps in (1, 2, 4):
+        rng = Rng(21)
+        z = noise(rng)
+        noises = [noise(rng) for _ in sc.LCM_TIMESTEPS[steps][1:]]
+        out["lcm.%d.z" % steps] = golden.f32(z)
+        out["lcm.%d.out" % steps] = golden.f64(sc.lcm_sample(lambda zz, t: eps(zz, t, True), z, s,
+                                                            sc.LCM_TIMESTEPS[steps], noises))
+    vel = toy_predictor(p, 1.0)
+    for steps, guid in ((8, 5.0), (3, 1.0)):
+        rng = Rng(31)
+        z = noise(rng)
+        out["flow.%d.z" % steps] = golden.f32(z)
+        out["flow.%d.out" % steps] = golden.f64(sc.flow_sample(vel, z, num_steps=steps, guidance=guid))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- phase
+PHASE_T, PHASE_K = 30, 2
+EDIT_CASES = [
+    ("a_right_arm", ["right_arm.A*=1.5"], False),
+    ("a_channel_range", ["left_up.A.1*=0.25@5:20:3"], False),
+    ("f_legs", ["legs.F*=0.5"], False),
+    ("f_range_blend", ["right_leg.F.0*=2@8:22:4"], False),
+    ("s_shift", ["right_arm.S+=0.125"], False),
+    ("s_range", ["trunk.S.1+=-0.3@0:10:2"], False),
+    ("b_offset", ["all.B+=0.2@12:30:5"], True),
+    ("combo", ["arms.A*=2", "right_arm.S+=0.25@3:17", "legs.F*=1.5@10:25:3", "left_leg.F.1*=0.5"], False),
+    ("combo_offset", ["all.B.0+=-0.5", "legs.F*=0.75", "trunk.A*=0"], True),
+]
+PARSE_OK = ["right_arm.A*=1.5", "legs.F*=0.5", "right_arm.S+=0.125", "right_arm.A.0*=2@10:60:5",
+            "  all.B+=-1e-2  ", "left_up.S.1+=+.5@0:3", "trunk.F*=5.@007:10:0", "arms.A*=1E+1@1:2"]
+PARSE_BAD = [("right_hand.A*=2", "unknown body part"), ("right_arm.A+=2", "A and F are scaled"),
+             ("right_arm.S*=2", "A and F are scaled"), ("right_arm.X*=2", "cannot parse edit"),
+             ("right_arm.A*=", "cannot parse edit"), ("right_arm.A*=2@5", "cannot parse edit"),
+             ("Right_arm.A*=2", "cannot parse edit"), ("right_arm.A.*=2", "cannot parse edit"),
+             ("right_arm.A*=2@1:2:3:4", "cannot parse edit"), ("right_arm.A*=1.2.3", "bad number"),
+             ("right_arm.A*=e5", "bad number"), ("right_arm.A*=1e999", "not finite"),
+             ("right_arm.A*=2 @1:5", "cannot parse edit"), ("", "cannot parse edit")]
+
+
+def phase_params(seed_name):
+    g = golden.generator(seed_name)
+    shp = (PHASE_T, len(ph.PARTS), PHASE_K)
+    return {"A": golden.randn(g, *shp, scale=0.5).abs(),
+            "F": (1.0 + golden.randn(g, *shp, scale=0.5).abs()).float().double(),
+            "S": (torch.rand(*shp, generator=g, dtype=torch.float32) - 0.5).double(),
+            "B": golden.randn(g, *shp, scale=0.3)}
+
+
+@case("pipeline_phase", raw=True)
+def _phase(out_dir):
+    prm = phase_params("pipeline_phase")
+    out = {"in." + k: golden.f32(v) for k, v in prm.items()}
+    out["manifold"] = golden.f64(ph.manifold(prm, with_offset=False))
+    out["manifold_b"] = golden.f64(ph.manifold(prm, with_offset=True))
+    for name, texts, wo in EDIT_CASES:
+        r = ph.apply_edits(prm, [ph.parse_edit(t) for t in texts], with_offset=wo)
+        for k in "AFSB":
+            out["edit.%s.%s" % (name, k)] = golden.f64(r[k])
+        out["edit.%s.manifold" % name] = golden.f64(ph.manifold(r, with_offset=wo))
+    for n, (s, e, b) in enumerate([(None, None, 0), (5, 20, 3), (0, 4, 6), (25, 30, 2), (10, 11, 0)]):
+        out["weights.%d" % n] = golden.f64(ph.edit_weights(PHASE_T, s, e, b))
+    golden.save(out_dir, "pipeline_phase", out)
+    parsed = []
+    for t in PARSE_OK:
+        parsed.append({"text": t, "edit": ph.parse_edit(t)})
+    bad = []
+    for t, why in PARSE_BAD:
+        try:
+            ph.parse_edit(t)
+            bad.append({"text": t, "expect": why, "python": "accepted"})
+        except ValueError as e:
+            bad.append({"text": t, "expect": why, "python": str(e)})
+    meta = {"T": PHASE_T, "K": PHASE_K, "parts": ph.PARTS,
+            "weights": [[None, None, 0], [5, 20, 3], [0, 4, 6], [25, 30, 2], [10, 11, 0]],
+            "edit_cases": [{"name": n, "edits": t, "with_offset": wo} for n, t, wo in EDIT_CASES],
+            "parse_ok": parsed, "parse_bad": bad}
+    with open(os.path.join(out_dir, "pipeline_phase.json"), "w") as f:
+        json.dump(meta, f, indent=1)
+
+
+# ------------------------------------------------------------------------------------------- skeleton
+SYNTH_FRAMES = 31            # at 30 fps -> 20 frames at 20 fps
+SYNTH_FRAME_TIME = 0.0333333  # as the Bandai files
+
+
+def _rot(axis, ang):
+    c, s = math.cos(ang), math.sin(ang)
+    if axis == "X":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "Y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def synthetic_bvh_text(skel):
+    """A synthetic walk-like motion on the Bandai hierarchy (joint_Root + the 21 joints, bone-aligned frames,
+    6 channels per joint, centimetres, ZXY degrees, 30 fps), built from world-aligned local rotations R'
+    through R_bandai = A[parent]^T R' A[j] (Hips: R' A[0])."""
+    from bpc_ref.bvh import matrix_to_euler_zxy
+    A = skel.bind
+    par = skel.parents
+    J = skel.n_joints
+    # Bandai offsets (cm): o = A[parent]^T o' * 100; Hips offset as the source files (under joint_Root)
+    offs = np.zeros((J, 3))
+    for j in range(1, J):
+        offs[j] = A[par[j]].T @ skel.offsets[j] * 100.0
+    offs[0] = [0.0, 93.9241, -3.0]
+    lines = ["HIERARCHY", "ROOT joint_Root", "{", "  OFFSET 0 0 0",
+             "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    children = {j: [c for c in range(J) if par[c] == j] for j in range(J)}
+
+    def emit(j, depth):
+        ind = "  " * depth
+        lines.append("%sJOINT %s" % (ind, skel.names[j]))
+        lines.append(ind + "{")
+        lines.append("%s  OFFSET %s" % (ind, " ".join("%.6g" % v for v in offs[j])))
+        lines.append(ind + "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation")
+        for c in children[j]:
+            emit(c, depth + 1)
+        if not children[j]:
+            lines.extend([ind + "  End Site", ind + "  {", ind + "    OFFSET 0 0 0", ind + "  }"])
+        lines.append(ind + "}")
+
+    emit(0, 1)
+    lines.append("}")
+    lines += ["MOTION", "Frames:\t%d" % SYNTH_FRAMES, "Frame Time:\t%g" % SYNTH_FRAME_TIME]
+    rng = np.random.RandomState(5)
+    phase0 = rng.uniform(0, 2 * np.pi, size=(J, 3))
+    amp = rng.uniform(0.05, 0.5, size=(J, 3))
+    for t in range(SYNTH_FRAMES):
+        tt = t / 30.0
+        vals = []
+        # joint_Root: a slow drift and yaw (folded into Hips by the reader)
+        root_pos = [1.5 * tt, 0.0, -0.8 * tt]
+        root_rot = _rot("Y", 0.1 * tt)
+        vals += root_pos + list(matrix_to_euler_zxy(root_rot))
+        for j in range(J):
+            ang = amp[j] * np.sin(2 * np.pi * 1.3 * tt + phase0[j])
+            Rp = _rot("Z", ang[0]) @ _rot("X", ang[1]) @ _rot("Y", ang[2])
+            if j == 0:
+                Rp = _rot("Y", 0.4 + 0.6 * tt) @ Rp   # turning while walking
+                R = Rp @ A[0]
+                pos = offs[0] + np.array([20.0 * math.sin(0.4 + 0.3 * tt), 2.0 * math.sin(2 * np.pi * 2.6 * tt),
+                                          110.0 * tt])
+            else:
+                R = A[par[j]].T @ Rp @ A[j]
+                pos = offs[j] + 1e-4 * rng.standard_normal(3)
+            vals += list(pos) + list(matrix_to_euler_zxy(R))
+        lines.append(" ".join("%.6f" % v for v in vals))
+    return "\n".join(lines) + "\n"
+
+
+@case("pipeline_skeleton", raw=True)
+def _skeleton(out_dir):
+    from bpc_ref import features as ft
+    from bpc_ref.skeleton import load_skeleton
+    skel = load_skeleton()
+    os.makedirs(out_dir, exist_ok=True)
+    bvh_path = os.path.join(out_dir, "pipeline_synthetic.bvh")
+    with open(bvh_path, "w") as f:
+        f.write(synthetic_bvh_text(skel))
+    pos, rots, offs = ft.load_bvh_motion(bvh_path, skel)
+    F = ft.motion_to_features(pos, rots, skel)
+    out = {"motion.positions": pos, "motion.rotations": rots, "motion.offsets": offs, "features": F}
+    g = golden.generator("pipeline_skeleton")
+    noisy = (torch.from_numpy(F).double() + golden.randn(g, *F.shape, scale=0.05)).float().numpy()
+    for name, feats in (("clean", F), ("noisy", noisy)):
+        f64 = feats.astype(np.float64)
+        out["in.%s" % name] = feats
+        out["positions.%s" % name] = ft.recover_from_ric(f64, skel)
+        out["rotations.%s" % name] = ft.features_to_local_rotations(f64, skel)
+    # non-canonical features of the raw motion (canonical=False path)
+    out["features_raw"] = ft.motion_to_features(pos, rots, skel, canonical=False)
+    golden.save(out_dir, "pipeline_skeleton", out)
+
+
+def main():
+    torch.set_num_threads(1)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="data/golden")
+    ap.add_argument("--only", nargs="*")
+    a = ap.parse_args()
+    for n in a.only or MY_CASES:
+        fn, raw = golden.CASES[n]
+        with torch.no_grad():
+            if raw:
+                fn(a.out)
+            else:
+                golden.save(a.out, n, fn())
+        print("wrote", n)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,304 @@
+"""Reference models of bpc: motion VAE, text encoder, latent denoiser, Phase ControlNet, phase encoder
+and the body-part periodic autoencoders (phase extractors).
+
+Every size comes from a config dict (the same dict that is exported as JSON beside the weights).
+Parameter names are the weight format; the C++ side (include/bpc/model/) reads the same names.
+"""
+import math
+import re
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from .nn import SkipTransformer, timestep_sinusoid, guidance_scale_embedding
+
+
+def _table(n, d, std=0.02):
+    return nn.Parameter(torch.randn(n, d) * std)
+
+
+# --------------------------------------------------------------------------------------------------
+# Motion VAE (MLD-style, latent = n_latent tokens x latent_dim)
+# --------------------------------------------------------------------------------------------------
+class MotionVAE(nn.Module):
+    """cfg keys: nfeats, d_model, n_heads, ff_size, n_layers, n_latent, latent_dim, max_frames."""
+
+    def __init__(self, cfg, dropout=0.1):
+        super().__init__()
+        self.cfg = dict(cfg)
+        d, n = cfg["d_model"], cfg["n_latent"]
+        self.skel_embedding = nn.Linear(cfg["nfeats"], d)
+        self.global_motion_token = _table(2 * n, d, 1.0)
+        self.query_pos_encoder = _table(cfg["max_frames"] + 2 * n, d)
+        self.encoder = SkipTransformer(d, cfg["n_heads"], cfg["ff_size"], cfg["n_layers"], decoder=False,
+                                       final_norm=True, dropout=dropout)
+        self.latent_proj = nn.Linear(d, cfg["latent_dim"])
+        self.decoder_latent_proj = nn.Linear(cfg["latent_dim"], d)
+        self.mem_pos = _table(n, d)
+        self.query_pos_decoder = _table(cfg["max_frames"], d)
+        self.decoder = SkipTransformer(d, cfg["n_heads"], cfg["ff_size"], cfg["n_layers"], decoder=True,
+                                       final_norm=True, dropout=dropout)
+        self.final_layer = nn.Linear(d, cfg["nfeats"])
+
+    def encode(self, x, mask=None):
+        """x [B, T, nfeats] normalised features, mask [B, T] True = valid frame.
+        Returns mu, logvar [B, n_latent, latent_dim]."""
+        b, t, _ = x.shape
+        n = self.cfg["n_latent"]
+        h = self.skel_embedding(x)
+        tokens = torch.cat([self.global_motion_token[None].expand(b, -1, -1), h], dim=1)
+        tokens = tokens + self.query_pos_encoder[None, : 2 * n + t]
+        pad = None
+        if mask is not None:
+            pad = torch.cat([torch.zeros(b, 2 * n, dtype=torch.bool, device=x.device), ~mask], dim=1)
+        out = self.encoder(tokens, key_padding_mask=pad)
+        dist = self.latent_proj(out[:, : 2 * n])
+        return dist[:, :n], dist[:, n:]
+
+    def decode(self, z, n_frames, mask=None):
+        """z [B, n_latent, latent_dim] -> features [B, T, nfeats]; padded frames are zeroed."""
+        b = z.shape[0]
+        d = self.cfg["d_model"]
+        mem = self.decoder_latent_proj(z) + self.mem_pos[None]
+        queries = self.query_pos_decoder[None, :n_frames].expand(b, -1, -1)
+        pad = None if mask is None else ~mask
+        h = self.decoder(queries, memory=mem, key_padding_mask=pad)
+        out = self.final_layer(h)
+        if mask is not None:
+            out = out * mask[..., None].to(out.dtype)
+        return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Text encoder (small, trained here) and its tokeniser
+# --------------------------------------------------------------------------------------------------
+_WORD = re.compile(r"[a-z]+")
+
+
+def tokenize(text):
+    """Lower-case words; everything that is not a-z separates words."""
+    return _WORD.findall(text.lower())
+
+
+class Vocabulary:
+    PAD, UNK = 0, 1
+
+    def __init__(self, words):
+        self.words = ["<pad>", "<unk>"] + sorted(set(words))
+        self.index = {w: i for i, w in enumerate(self.words)}
+
+    def encode(self, text, max_words):
+        """Returns (ids, unknown_words). Raises ValueError for empty text or too many words."""
+        words = tokenize(text)
+        if not words:
+            raise ValueError("text %r has no words" % text)
+        if len(words) > max_words:
+            raise ValueError("text has %d words, the model takes at most %d" % (len(words), max_words))
+        ids = [self.index.get(w, self.UNK) for w in words]
+        unknown = [w for w in words if w not in self.index]
+        return ids, unknown
+
+
+class TextEncoder(nn.Module):
+    """Token embedding + learned positions + skip transformer encoder, masked mean pool, projection.
+    cfg keys: vocab_size, d_model, n_heads, ff_size, n_layers, max_words, text_dim."""
+
+    def __init__(self, cfg, dropout=0.1):
+        super().__init__()
+        self.cfg = dict(cfg)
+        d = cfg["d_model"]
+        self.token_embedding = nn.Parameter(torch.randn(cfg["vocab_size"], d) * 0.1)
+        self.pos = _table(cfg["max_words"], d)
+        self.encoder = SkipTransformer(d, cfg["n_heads"], cfg["ff_size"], cfg["n_layers"], decoder=False,
+                                       final_norm=True, dropout=dropout)
+        self.out_proj = nn.Linear(d, cfg["text_dim"])
+
+    def forward(self, ids, mask):
+        """ids [B, W] long, mask [B, W] True = real word. Returns [B, text_dim]."""
+        w = ids.shape[1]
+        h = self.token_embedding[ids] + self.pos[None, :w]
+        h = self.encoder(h, key_padding_mask=~mask)
+        m = mask[..., None].to(h.dtype)
+        pooled = (h * m).sum(1) / m.sum(1).clamp(min=1.0)
+        return self.out_proj(pooled)
+
+
+# --------------------------------------------------------------------------------------------------
+# Latent denoiser (MotionLCM V2 layout) and Phase ControlNet
+# --------------------------------------------------------------------------------------------------
+class Denoiser(nn.Module):
+    """Tokens [latent tokens, time token, text token] + positions -> skip transformer encoder.
+
+    cfg keys: n_latent, latent_dim, d_model, n_heads, ff_size, n_layers, text_dim, time_dim,
+    guidance_dim (0: no guidance embedding; LCM students have it).
+    `timesteps` is the value fed to the sinusoid: the DDPM step (0..999) or 1000 * t for flow.
+    with_head=False builds the ControlNet trunk (no final norm, no latent_post)."""
+
+    def __init__(self, cfg, with_head=True, dropout=0.1):
+        super().__init__()
+        self.cfg = dict(cfg)
+        d = cfg["d_model"]
+        self.latent_pre = nn.Linear(cfg["latent_dim"], d)
+        self.time_linear_1 = nn.Linear(cfg["time_dim"], d)
+        self.time_linear_2 = nn.Linear(d, d)
+        if cfg.get("guidance_dim", 0):
+            self.cond_proj = nn.Linear(cfg["guidance_dim"], cfg["time_dim"], bias=False)
+            nn.init.zeros_(self.cond_proj.weight)
+        else:
+            self.cond_proj = None
+        self.text_proj = nn.Linear(cfg["text_dim"], d)
+        self.query_pos = _table(cfg["n_latent"] + 2, d)
+        self.transformer = SkipTransformer(d, cfg["n_heads"], cfg["ff_size"], cfg["n_layers"], decoder=False,
+                                           final_norm=with_head, dropout=dropout)
+        self.latent_post = nn.Linear(d, cfg["latent_dim"]) if with_head else None
+
+    def tokens(self, z, timesteps, text_emb, guidance=None):
+        b = z.shape[0]
+        temb = timestep_sinusoid(timesteps.to(z.dtype), self.cfg["time_dim"]).to(z.dtype)
+        if self.cond_proj is not None:
+            if guidance is None:
+                raise ValueError("this denoiser embeds the guidance scale: pass guidance")
+            temb = temb + self.cond_proj(guidance_scale_embedding(guidance.to(z.dtype), self.cfg["guidance_dim"]))
+        temb = self.time_linear_2(F.silu(self.time_linear_1(temb)))
+        x = torch.cat([self.latent_pre(z), temb[:, None], self.text_proj(text_emb)[:, None]], dim=1)
+        return x + self.query_pos[None]
+
+    def forward(self, z, timesteps, text_emb, guidance=None, residuals=None):
+        """z [B, n_latent, latent_dim] -> epsilon (diffusion) or velocity (flow), same shape."""
+        h = self.transformer(self.tokens(z, timesteps, text_emb, guidance), residuals=residuals)
+        return self.latent_post(h[:, : self.cfg["n_latent"]])
+
+
+class PhaseEncoder(nn.Module):
+    """P [B, T, phase_dim] -> g [B, n_latent, latent_dim]: Conv1d stack (kernel 3, SiLU), masked adaptive
+    average pooling over time into n_latent bins, projection head. cfg keys: phase_dim, channels (list),
+    kernel, n_latent, latent_dim."""
+
+    def __init__(self, cfg):
+        super().__init__()
+        self.cfg = dict(cfg)
+        chans = [cfg["phase_dim"]] + list(cfg["channels"])
+        k = cfg["kernel"]
+        self.convs = nn.ModuleList([nn.Conv1d(chans[i], chans[i + 1], k, padding=k // 2) for i in range(len(chans) - 1)])
+        self.proj = nn.Linear(chans[-1], cfg["latent_dim"])
+
+    def forward(self, phase, lengths):
+        """phase [B, T, phase_dim] (zero past each length), lengths [B] long."""
+        b, t, _ = phase.shape
+        mask = (torch.arange(t, device=phase.device)[None] < lengths[:, None]).to(phase.dtype)[:, None]
+        h = phase.transpose(1, 2)
+        for conv in self.convs:
+            h = F.silu(conv(h)) * mask  # re-zero past the end: equals zero padding at batch size 1
+        pooled = torch.stack([adaptive_avg_pool(h[i, :, : int(lengths[i])], self.cfg["n_latent"]) for i in range(b)])
+        return self.proj(pooled.transpose(1, 2))
+
+
+def adaptive_avg_pool(x, n):
+    """x [C, T] -> [C, n]; bin i covers [floor(i T / n), ceil((i + 1) T / n)) as torch.adaptive_avg_pool1d."""
+    return F.adaptive_avg_pool1d(x[None], n)[0]
+
+
+class PhaseControlNet(nn.Module):
+    """Phase encoder + control MLP + mirrored denoiser trunk + zero-initialised block projections.
+
+    cfg: {"denoiser": denoiser cfg, "phase_encoder": phase encoder cfg, "cond_hidden": int}."""
+
+    def __init__(self, cfg, dropout=0.1):
+        super().__init__()
+        self.cfg = dict(cfg)
+        dcfg = cfg["denoiser"]
+        d, ld = dcfg["d_model"], dcfg["latent_dim"]
+        hid = cfg["cond_hidden"]
+        self.phase_encoder = PhaseEncoder(cfg["phase_encoder"])
+        self.cond_mlp_1 = nn.Linear(ld, hid)
+        self.cond_mlp_2 = nn.Linear(hid, hid)
+        self.cond_mlp_3 = nn.Linear(hid, ld)
+        nn.init.zeros_(self.cond_mlp_3.weight)
+        nn.init.zeros_(self.cond_mlp_3.bias)
+        self.controlnet = Denoiser(dcfg, with_head=False, dropout=dropout)
+        self.controlnet_blocks = nn.ModuleList([nn.Linear(d, d) for _ in range(dcfg["n_layers"])])
+        for lin in self.controlnet_blocks:
+            nn.init.zeros_(lin.weight)
+            nn.init.zeros_(lin.bias)
+
+    def init_from_backbone(self, backbone):
+        """Copy the backbone's trunk weights (everything but the final norm and latent_post)."""
+        own = self.controlnet.state_dict()
+        src = {k: v for k, v in backbone.state_dict().items() if k in own}
+        missing = set(own) - set(src)
+        if missing:
+            raise ValueError("backbone lacks ControlNet tensors: %s" % sorted(missing))
+        self.controlnet.load_state_dict(src)
+
+    def control_embedding(self, phase, lengths):
+        """MLP(g) with g = phase_encoder(P): [B, n_latent, latent_dim], added to z_t."""
+        g = self.phase_encoder(phase, lengths)
+        return self.cond_mlp_3(F.silu(self.cond_mlp_2(F.silu(self.cond_mlp_1(g)))))
+
+    def forward(self, z, timesteps, text_emb, control, guidance=None, strength=1.0):
+        """control = control_embedding(...) (computed once per generation). Returns n_layers residuals."""
+        h, blocks = self.controlnet.transformer(self.controlnet.tokens(z + control, timesteps, text_emb, guidance),
+                                                return_blocks=True)
+        return [strength * proj(b) for proj, b in zip(self.controlnet_blocks, blocks)]
+
+
+# --------------------------------------------------------------------------------------------------
+# Body-part periodic autoencoder (DeepPhase PAE), one per body part
+# --------------------------------------------------------------------------------------------------
+class PeriodicAutoencoder(nn.Module):
+    """Input: a centred window of the part's joint velocities, channel-major [B, in_channels, N].
+    cfg keys: in_channels, hidden, channels (K), window (N, odd), fps."""
+
+    def __init__(self, cfg):
+        super().__init__()
+        self.cfg = dict(cfg)
+        c, h, k, n = cfg["in_channels"], cfg["hidden"], cfg["channels"], cfg["window"]
+        if n % 2 != 1:
+            raise ValueError("phase window must be odd, got %d" % n)
+        self.enc_conv1 = nn.Conv1d(c, h, n, padding=n // 2)
+        self.enc_norm1 = nn.LayerNorm(n)
+        self.enc_conv2 = nn.Conv1d(h, k, n, padding=n // 2)
+        self.phase_fc = nn.ModuleList([nn.Linear(n, 2) for _ in range(k)])
+        self.dec_conv1 = nn.Conv1d(k, h, n, padding=n // 2)
+        self.dec_norm1 = nn.LayerNorm(n)
+        self.dec_conv2 = nn.Conv1d(h, c, n, padding=n // 2)
+        seconds = (n - 1) / cfg["fps"]
+        # Frequencies of rfft bins 1..N/2 in Hz; window time in seconds, centred on the middle frame.
+        self.register_buffer("freqs", torch.fft.rfftfreq(n)[1:] * n / seconds, persistent=False)
+        self.register_buffer("args", torch.linspace(-seconds / 2, seconds / 2, n), persistent=False)
+
+    def latent(self, x):
+        return self.enc_conv2(F.elu(self.enc_norm1(self.enc_conv1(x))))
+
+    def parameters_of(self, lat):
+        """lat [B, K, N] -> A, F, S, B each [B, K] (DeepPhase FFT parameterisation)."""
+        n = lat.shape[-1]
+        spec = torch.fft.rfft(lat, dim=-1)
+        power = spec.real[..., 1:] ** 2 + spec.imag[..., 1:] ** 2
+        total = power.sum(-1)
+        freq = (self.freqs.to(lat.dtype) * power).sum(-1) / total.clamp(min=1e-12)
+        amp = 2.0 * torch.sqrt(total) / n
+        offset = spec.real[..., 0] / n
+        v = torch.stack([fc(lat[:, i]) for i, fc in enumerate(self.phase_fc)], dim=1)  # [B, K, 2]
+        shift = torch.atan2(v[..., 1], v[..., 0]) / (2 * math.pi)
+        return amp, freq, shift, offset
+
+    def decode(self, amp, freq, shift, offset):
+        t = self.args.to(amp.dtype)
+        curves = amp[..., None] * torch.sin(2 * math.pi * (freq[..., None] * t + shift[..., None])) + offset[..., None]
+        return self.dec_conv2(F.elu(self.dec_norm1(self.dec_conv1(curves)))), curves
+
+    def forward(self, x):
+        lat = self.latent(x)
+        p = self.parameters_of(lat)
+        y, curves = self.decode(*p)
+        return y, lat, curves, p
+
+
+def centred_windows(v, n):
+    """v [B, T, C] -> [B, T, C, n]: for every frame the window centred on it; frames beyond the clip
+    repeat the first / last frame (edge replication)."""
+    half = n // 2
+    padded = torch.cat([v[:, :1].expand(-1, half, -1), v, v[:, -1:].expand(-1, half, -1)], dim=1)
+    return padded.unfold(1, n, 1)  # [B, T, C, n]

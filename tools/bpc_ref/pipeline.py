@@ -1,0 +1,175 @@
+"""Reference generation pipeline on an exported model directory (data/model): the numbers the C++ library
+must reproduce.
+
+Noise convention (shared with C++): rng = Rng(seed); z_T = rng.normal(n_latent * latent_dim) reshaped
+[n_latent, latent_dim]; each LCM re-noising then draws the next n_latent * latent_dim normals.
+
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.pipeline --text "a person walks forward" --frames 120 --seed 7 \
+        [--sampler lcm|ddim|flow] [--png out.png]
+"""
+import argparse
+import json
+import os
+
+import numpy as np
+import torch
+
+from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet
+from .phase import PhaseExtractor, manifold, apply_edits, parse_edit
+from .rng import Rng
+from .schedule import DDPMSchedule, ddim_sample, lcm_sample, flow_sample
+
+
+def _load(module, path, extra=()):
+    arrays = dict(np.load(path))
+    out = {k: torch.from_numpy(arrays.pop(k)) for k in list(extra)}
+    module.load_state_dict({k: torch.from_numpy(v) for k, v in arrays.items()})
+    module.eval()
+    return out
+
+
+class Model:
+    """All components of an exported model, in float64 when double=True (golden references)."""
+
+    def __init__(self, model_dir="data/model", double=False):
+        self.dir = model_dir
+        self.meta = json.load(open(os.path.join(model_dir, "model.json")))
+        comps = self.meta["components"]
+        dt = torch.float64 if double else torch.float32
+        self.dtype = dt
+
+        def path(name):
+            return os.path.join(model_dir, comps[name]["file"])
+
+        self.vae = MotionVAE(comps["vae"]["config"])
+        st = _load(self.vae, path("vae"), ("latent_mean", "latent_std"))
+        self.latent_mean, self.latent_std = st["latent_mean"].to(dt), st["latent_std"].to(dt)
+        self.text = TextEncoder(comps["text_encoder"]["config"])
+        _load(self.text, path("text_encoder"))
+        self.vocab = Vocabulary([])
+        self.vocab.words = self.meta["vocabulary"]
+        self.vocab.index = {w: i for i, w in enumerate(self.vocab.words)}
+        self.denoisers = {}
+        for kind in ("ddpm", "lcm", "flow"):
+            name = "denoiser_" + kind
+            if name in comps:
+                d = Denoiser(comps[name]["config"])
+                _load(d, path(name))
+                self.denoisers[kind] = d.to(dt)
+        self.controlnets = {}
+        for kind in ("lcm", "flow"):
+            name = "controlnet_" + kind
+            if name in comps:
+                c = PhaseControlNet(comps[name]["config"])
+                _load(c, path(name))
+                self.controlnets[kind] = c.to(dt)
+        self.extractor = None
+        if "phase_extractor" in comps:
+            self.extractor = PhaseExtractor(comps["phase_extractor"]["config"])
+            _load(self.extractor, path("phase_extractor"))
+            self.extractor.to(dt)
+        self.vae.to(dt)
+        self.text.to(dt)
+        stats = np.load(os.path.join(model_dir, self.meta["motion_stats"]["file"]))
+        self.mean = torch.from_numpy(stats["mean"]).to(dt)
+        self.std = torch.from_numpy(stats["std"]).to(dt)
+        self.schedule = DDPMSchedule(self.meta["schedule"]["num_train_steps"], self.meta["schedule"]["beta_start"],
+                                     self.meta["schedule"]["beta_end"])
+
+    @torch.no_grad()
+    def embed(self, text):
+        tcfg = self.meta["components"]["text_encoder"]["config"]
+        ids, unknown = self.vocab.encode(text, tcfg["max_words"])
+        if unknown:
+            print("warning: unknown words ignored as <unk>: %s" % ", ".join(unknown))
+        ids = torch.tensor([ids])
+        return self.text(ids, torch.ones_like(ids, dtype=torch.bool))[0]
+
+    @torch.no_grad()
+    def extract_phase(self, feats_norm):
+        """feats_norm [T, nfeats] -> dict A, F, S, B [T, 5, K]."""
+        p = self.extractor.extract(feats_norm[None].to(self.dtype))
+        return {k: v[0] for k, v in p.items()}
+
+    @torch.no_grad()
+    def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None):
+        """emb [text_dim]; phase: manifold [n_frames, D] or None. Returns normalised features [T, nfeats]."""
+        s = self.meta["sampling"]
+        vcfg = self.meta["components"]["vae"]["config"]
+        n, ld = vcfg["n_latent"], vcfg["latent_dim"]
+        rng = Rng(seed)
+        z = torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld)
+        emb = emb.to(self.dtype)[None]
+        zero = torch.zeros_like(emb)
+        strength = s["control_strength"] if strength is None else strength
+        kind = {"ddim": "ddpm"}.get(sampler, sampler)
+        den = self.denoisers[kind]
+        cn = None
+        if phase is not None:
+            if kind not in self.controlnets:
+                raise ValueError("the model has no Phase ControlNet for the %s sampler" % sampler)
+            if phase.shape[0] != n_frames:
+                raise ValueError("control phase has %d frames, generating %d" % (phase.shape[0], n_frames))
+            cn = self.controlnets[kind]
+            control = cn.control_embedding(phase.to(self.dtype)[None], torch.tensor([n_frames]))
+
+        def predict(zz, tval, text_emb, w=None):
+            tt = torch.tensor([float(tval)], dtype=self.dtype)
+            wt = None if w is None else torch.tensor([float(w)], dtype=self.dtype)
+            res = None if cn is None else cn(zz, tt, text_emb, control, guidance=wt, strength=strength)
+            return den(zz, tt, text_emb, guidance=wt, residuals=res)
+
+        if sampler == "lcm":
+            steps = steps or s["lcm_steps"]
+            w = s["lcm_guidance"] if guidance is None else guidance
+            ts = self.meta["schedule"]["lcm_timesteps"][str(steps)]
+            noises = [torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld) for _ in ts[1:]]
+            z = lcm_sample(lambda zz, t: predict(zz, t, emb, w), z, self.schedule, ts, noises)
+        elif sampler == "ddim":
+            g = s["ddim_guidance"] if guidance is None else guidance
+            z = ddim_sample(lambda zz, t, c: predict(zz, t, emb if c else zero), z, self.schedule,
+                            steps or s["ddim_steps"], g)
+        elif sampler == "flow":
+            g = s["flow_guidance"] if guidance is None else guidance
+            scale = self.meta["schedule"]["flow_time_scale"]
+            z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero), z, steps or s["flow_steps"], g)
+        else:
+            raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
+        z = z * self.latent_std + self.latent_mean
+        return self.vae.decode(z, n_frames)[0]
+
+    def denormalise(self, feats_norm):
+        return feats_norm * self.std + self.mean
+
+    def normalise(self, feats):
+        return (feats - self.mean) / self.std
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default="data/model")
+    ap.add_argument("--text", required=True)
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--sampler", default="lcm")
+    ap.add_argument("--edit", action="append", default=[])
+    ap.add_argument("--png", default=None)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(2)
+    m = Model(args.model)
+    emb = m.embed(args.text)
+    x = m.generate(emb, args.frames, args.seed, args.sampler)
+    if args.edit:
+        p = apply_edits(m.extract_phase(x), [parse_edit(e) for e in args.edit])
+        x = m.generate(emb, args.frames, args.seed, args.sampler, phase=manifold(p))
+    from .features import recover_from_ric
+    pos = recover_from_ric(m.denormalise(x).float())
+    if args.png:
+        from .render import render_strip
+        from .skeleton import load_skeleton
+        render_strip(np.asarray(pos), load_skeleton().parents, args.png, title=args.text)
+    print("generated %d frames" % x.shape[0])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""Stick-figure strips for eyeballing motions (matplotlib, Agg backend).
+
+Colours: left side (_L) blue, right side (_R) red, trunk black. Front view = x-y as seen from +Z
+(the camera looks at the character's face after canonicalisation, so the character's left (+X) is on the
+image right); top view = x-z.
+"""
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+
+def render_strip(positions: np.ndarray, parents: Sequence[int], path_png: str, n_frames: int = 8,
+                 title: Optional[str] = None, names: Optional[Sequence[str]] = None, top_view: bool = True):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    P = np.asarray(positions, dtype=np.float64)
+    T = P.shape[0]
+    idx = np.linspace(0, T - 1, min(n_frames, T)).round().astype(int)
+    rows = 2 if top_view else 1
+    fig, axes = plt.subplots(rows, len(idx), figsize=(2.0 * len(idx), 3.2 * rows), squeeze=False)
+
+    def colour(j):
+        if names is None:
+            return "k"
+        n = names[j]
+        return "tab:blue" if n.endswith("_L") else "tab:red" if n.endswith("_R") else "k"
+
+    lo, hi = P.min((0, 1)), P.max((0, 1))
+    for c, t in enumerate(idx):
+        ax = axes[0, c]
+        # front view seen from +Z: image right = -X would be a mirror; we draw x increasing to the LEFT so the
+        # picture is what a camera in front of the character sees (character's left on the image right).
+        for j, p in enumerate(parents):
+            if p >= 0:
+                ax.plot([-P[t, p, 0], -P[t, j, 0]], [P[t, p, 1], P[t, j, 1]], color=colour(j), lw=2)
+        ax.scatter(-P[t, :, 0], P[t, :, 1], s=4, c="k")
+        cx = P[t, 0, 0]
+        ax.set_xlim(-cx - 1.0, -cx + 1.0)
+        ax.set_ylim(min(lo[1], 0) - 0.05, max(hi[1], 1.9))
+        ax.set_aspect("equal")
+        ax.axhline(0, color="0.7", lw=0.5)
+        ax.set_title(f"t={t}", fontsize=8)
+        ax.set_xticks([]), ax.set_yticks([])
+        if top_view:
+            ax = axes[1, c]
+            ax.plot(P[:, 0, 0], P[:, 0, 2], color="0.8", lw=1)
+            for j, p in enumerate(parents):
+                if p >= 0:
+                    ax.plot([P[t, p, 0], P[t, j, 0]], [P[t, p, 2], P[t, j, 2]], color=colour(j), lw=2)
+            ax.set_xlim(lo[0] - 0.3, hi[0] + 0.3)
+            ax.set_ylim(lo[2] - 0.3, hi[2] + 0.3)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x", fontsize=7), ax.set_ylabel("z", fontsize=7)
+            ax.tick_params(labelsize=6)
+    if title:
+        fig.suptitle(title + "  (front: seen from +Z; top: x right, z up; blue=_L red=_R)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=80)
+    plt.close(fig)

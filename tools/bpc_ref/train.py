@@ -1,0 +1,640 @@
+"""Training of every bpc model, one resumable stage per command.
+
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.train STAGE [--config tools/bpc_ref/configs/shipped.json]
+        [--cache cache/motion] [--run runs/shipped] [--threads 1] [--max-minutes M]
+
+Stages, in dependency order: vae, pae (independent of vae), denoiser (DDPM + text encoder), lcm (distilled
+from denoiser), flow, control-lcm, control-flow. Each stage writes runs/<name>/<stage>.pt (checkpoint,
+resumed when present) and appends JSON lines to runs/<name>/<stage>.log (step, losses, wall time).
+A stage that reaches --max-minutes saves and exits; running the same command again resumes it.
+"""
+import argparse
+import copy
+import json
+import math
+import os
+import random
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet
+from .phase import PhaseExtractor, PARTS, manifold
+from .schedule import DDPMSchedule, lcm_boundary
+
+
+# --------------------------------------------------------------------------------------------------
+# Data
+# --------------------------------------------------------------------------------------------------
+class MotionData:
+    """A split of the processed dataset, normalised, in memory."""
+
+    def __init__(self, cache, split, device="cpu"):
+        from .dataset import load_split
+        clips = load_split(cache, split)
+        self.mean = np.load(os.path.join(cache, "mean.npy")).astype(np.float32)
+        self.std = np.load(os.path.join(cache, "std.npy")).astype(np.float32)
+        self.feats = [torch.from_numpy((c["features"] - self.mean) / self.std).float() for c in clips]
+        self.captions = [list(c["captions"]) for c in clips]
+        self.lengths = np.array([f.shape[0] for f in self.feats])
+        self.clips = clips
+
+    def __len__(self):
+        return len(self.feats)
+
+    def crop_batch(self, batch, crop_min, rng):
+        """A batch of equal-length random crops (no padding): the length is drawn from a random clip."""
+        anchor = rng.randrange(len(self))
+        la = int(self.lengths[anchor])
+        length = rng.randint(min(crop_min, la), la)
+        pool = np.nonzero(self.lengths >= length)[0]
+        idx = [int(pool[rng.randrange(len(pool))]) for _ in range(batch)]
+        out = []
+        for i in idx:
+            s = rng.randint(0, int(self.lengths[i]) - length)
+            out.append(self.feats[i][s:s + length])
+        return torch.stack(out)
+
+    def padded(self, idx):
+        """Whole clips, zero-padded: (x [B, Tmax, F], mask [B, Tmax], lengths [B])."""
+        lens = torch.tensor([int(self.lengths[i]) for i in idx])
+        x = torch.zeros(len(idx), int(lens.max()), self.feats[0].shape[1])
+        for j, i in enumerate(idx):
+            x[j, : lens[j]] = self.feats[i]
+        mask = torch.arange(x.shape[1])[None] < lens[:, None]
+        return x, mask, lens
+
+
+def build_vocabulary(data):
+    words = set()
+    from .models import tokenize
+    for caps in data.captions:
+        for c in caps:
+            words.update(tokenize(c))
+    return Vocabulary(sorted(words))
+
+
+def encode_texts(vocab, texts, max_words):
+    ids = torch.zeros(len(texts), max_words, dtype=torch.long)
+    mask = torch.zeros(len(texts), max_words, dtype=torch.bool)
+    for i, t in enumerate(texts):
+        tok, _ = vocab.encode(t, max_words)
+        ids[i, : len(tok)] = torch.tensor(tok)
+        mask[i, : len(tok)] = True
+    return ids, mask
+
+
+def part_feature_indices(skel_json):
+    """Feature indices of each body part's root-frame joint velocities (the phase extractor's input)."""
+    groups = {g["name"]: g for g in skel_json["feature_groups"]}
+    start = groups["local_vel"]["start"]
+    joints = skel_json["joints"]
+    return {p: [start + 3 * joints.index(j) + c for j in skel_json["body_parts"][p] for c in range(3)] for p in PARTS}
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage runner: checkpoint, resume, log, time budget
+# --------------------------------------------------------------------------------------------------
+class Stage:
+    def __init__(self, args, name, modules, opt, total_steps, warmup=0):
+        self.args, self.name, self.modules, self.opt = args, name, modules, opt
+        self.total_steps = total_steps
+        self.warmup = warmup
+        self.path = os.path.join(args.run, name + ".pt")
+        self.log_path = os.path.join(args.run, name + ".log")
+        self.step = 0
+        self.wall = 0.0
+        self.base_lr = [g["lr"] for g in opt.param_groups]
+        if os.path.exists(self.path):
+            ck = torch.load(self.path)
+            for k, m in modules.items():
+                m.load_state_dict(ck["modules"][k])
+            opt.load_state_dict(ck["opt"])
+            self.step, self.wall = ck["step"], ck["wall"]
+            print("[%s] resumed at step %d (%.1f min so far)" % (name, self.step, self.wall / 60), flush=True)
+        self.t0 = time.time()
+        self.last_save = time.time()
+        self.extra = {}
+
+    def set_lr(self):
+        """Linear warm-up then cosine decay to 10% of the base rate."""
+        s = self.step
+        if s < self.warmup:
+            f = (s + 1) / self.warmup
+        else:
+            p = (s - self.warmup) / max(1, self.total_steps - self.warmup)
+            f = 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, p)))
+        for g, lr in zip(self.opt.param_groups, self.base_lr):
+            g["lr"] = lr * f
+
+    def elapsed(self):
+        return self.wall + time.time() - self.t0
+
+    def done(self):
+        return self.step >= self.total_steps
+
+    def out_of_time(self):
+        return self.args.max_minutes is not None and (time.time() - self.t0) > 60 * self.args.max_minutes
+
+    def save(self, final=False):
+        ck = {"modules": {k: m.state_dict() for k, m in self.modules.items()}, "opt": self.opt.state_dict(),
+              "step": self.step, "wall": self.elapsed(), "final": final}
+        ck.update(self.extra)
+        torch.save(ck, self.path + ".tmp")
+        os.replace(self.path + ".tmp", self.path)
+        self.last_save = time.time()
+
+    def log(self, **kv):
+        rec = {"step": self.step, "wall_s": round(self.elapsed(), 1)}
+        rec.update({k: (round(float(v), 6) if isinstance(v, (float, int, torch.Tensor)) else v) for k, v in kv.items()})
+        with open(self.log_path, "a") as f:
+            f.write(json.dumps(rec) + "\n")
+        print("[%s] %s" % (self.name, json.dumps(rec)), flush=True)
+
+    def tick(self, loss_dict, every=50):
+        self.step += 1
+        if self.step % every == 0 or self.step == self.total_steps:
+            self.log(**loss_dict)
+        if time.time() - self.last_save > 120:
+            self.save()
+
+
+def adamw(params, lr, wd=1e-4):
+    return torch.optim.AdamW(params, lr=lr, weight_decay=wd)
+
+
+def load_final(args, name):
+    path = os.path.join(args.run, name + ".pt")
+    if not os.path.exists(path):
+        sys.exit("stage %s has no checkpoint at %s: train it first" % (name, path))
+    ck = torch.load(path)
+    if not ck.get("final"):
+        sys.exit("stage %s is not finished (step %d): run it again to resume" % (name, ck["step"]))
+    return ck
+
+
+# --------------------------------------------------------------------------------------------------
+# Stages
+# --------------------------------------------------------------------------------------------------
+def stage_vae(args, cfg):
+    tc = cfg["train"]["vae"]
+    data = MotionData(args.cache, "train")
+    vae = MotionVAE(cfg["vae"])
+    opt = adamw(vae.parameters(), tc["lr"])
+    st = Stage(args, "vae", {"vae": vae}, opt, tc["steps"], warmup=200)
+    rng = random.Random(1234 + st.step)
+    torch.manual_seed(1234 + st.step)
+    vae.train()
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        x = data.crop_batch(tc["batch"], tc["crop_min"], rng)
+        mu, logvar = vae.encode(x)
+        z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+        rec = vae.decode(z, x.shape[1])
+        l_rec = F.smooth_l1_loss(rec, x)
+        kl = 0.5 * torch.mean(mu ** 2 + logvar.exp() - 1 - logvar)
+        loss = l_rec + tc["kl_weight"] * kl
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)
+        opt.step()
+        st.tick({"loss": loss.item(), "rec": l_rec.item(), "kl": kl.item(), "T": x.shape[1]})
+    if st.done():
+        vae.eval()
+        st.extra["latent_mean"], st.extra["latent_std"] = latent_stats(vae, data)
+        st.save(final=True)
+        st.log(event="finished")
+    else:
+        st.save()
+
+
+@torch.no_grad()
+def encode_all(vae, data, batch=32):
+    """mu, logvar [N, n_latent, latent_dim] of every clip (whole clips, masks for padding)."""
+    vae.eval()
+    mus, lvs = [], []
+    order = list(range(len(data)))
+    for i in range(0, len(order), batch):
+        x, mask, _ = data.padded(order[i:i + batch])
+        mu, lv = vae.encode(x, mask)
+        mus.append(mu)
+        lvs.append(lv)
+    return torch.cat(mus), torch.cat(lvs)
+
+
+def latent_stats(vae, data):
+    mu, _ = encode_all(vae, data)
+    return mu.mean(0), mu.std(0).clamp(min=1e-3)
+
+
+class LatentSet:
+    """Posterior (mu, logvar) of every clip, normalised with the VAE's latent stats when sampled."""
+
+    def __init__(self, args, data):
+        ck = load_final(args, "vae")
+        self.vae = MotionVAE(json.load(open(args.config))["vae"])
+        self.vae.load_state_dict(ck["modules"]["vae"])
+        self.vae.eval()
+        for p in self.vae.parameters():
+            p.requires_grad_(False)
+        self.mean, self.std = ck["latent_mean"], ck["latent_std"]
+        cache = os.path.join(args.run, "latents.pt")
+        if os.path.exists(cache) and torch.load(cache)["n"] == len(data):
+            c = torch.load(cache)
+            self.mu, self.logvar = c["mu"], c["logvar"]
+        else:
+            self.mu, self.logvar = encode_all(self.vae, data)
+            torch.save({"n": len(data), "mu": self.mu, "logvar": self.logvar}, cache)
+
+    def sample(self, idx):
+        mu, lv = self.mu[idx], self.logvar[idx]
+        z = mu + torch.randn_like(mu) * torch.exp(0.5 * lv)
+        return (z - self.mean) / self.std
+
+    def decode(self, z_norm, n_frames, mask=None):
+        return self.vae.decode(z_norm * self.std + self.mean, n_frames, mask)
+
+
+class Captions:
+    """Random caption per clip, tokenised."""
+
+    def __init__(self, data, vocab, max_words):
+        self.data, self.vocab, self.max_words = data, vocab, max_words
+
+    def batch(self, idx, rng):
+        texts = [rng.choice(self.data.captions[i]) for i in idx]
+        return encode_texts(self.vocab, texts, self.max_words)
+
+
+def text_cfg(cfg, vocab):
+    return dict(cfg["text_encoder"], vocab_size=len(vocab.words))
+
+
+def denoiser_cfg(cfg, guidance_dim=0):
+    return dict(cfg["denoiser"], n_latent=cfg["vae"]["n_latent"], latent_dim=cfg["vae"]["latent_dim"],
+                text_dim=cfg["text_encoder"]["text_dim"], guidance_dim=guidance_dim)
+
+
+def drop_text(emb, p, gen=None):
+    keep = (torch.rand(emb.shape[0], generator=gen) >= p).to(emb.dtype)[:, None]
+    return emb * keep  # the unconditional embedding is the zero vector
+
+
+def stage_denoiser(args, cfg):
+    """DDPM epsilon-prediction backbone, trained jointly with the text encoder."""
+    tc = cfg["train"]["denoiser"]
+    data = MotionData(args.cache, "train")
+    lat = LatentSet(args, data)
+    vocab = build_vocabulary(data)
+    text = TextEncoder(text_cfg(cfg, vocab))
+    den = Denoiser(denoiser_cfg(cfg))
+    opt = adamw(list(text.parameters()) + list(den.parameters()), tc["lr"])
+    st = Stage(args, "denoiser", {"text": text, "denoiser": den}, opt, tc["steps"], warmup=300)
+    st.extra["vocab"] = vocab.words
+    caps = Captions(data, vocab, cfg["text_encoder"]["max_words"])
+    sched = DDPMSchedule()
+    rng = random.Random(99 + st.step)
+    torch.manual_seed(99 + st.step)
+    text.train()
+    den.train()
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
+        z0 = lat.sample(idx)
+        ids, mask = caps.batch(idx, rng)
+        emb = drop_text(text(ids, mask), tc["uncond_prob"])
+        t = torch.randint(0, 1000, (len(idx),))
+        noise = torch.randn_like(z0)
+        zt = sched.add_noise(z0, noise, t)
+        loss = F.mse_loss(den(zt, t.float(), emb), noise)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(list(text.parameters()) + list(den.parameters()), 1.0)
+        opt.step()
+        st.tick({"loss": loss.item()})
+    st.save(final=st.done())
+
+
+def frozen_text(args, cfg):
+    ck = load_final(args, "denoiser")
+    vocab = Vocabulary([])
+    vocab.words = ck["vocab"]
+    vocab.index = {w: i for i, w in enumerate(vocab.words)}
+    text = TextEncoder(text_cfg(cfg, vocab))
+    text.load_state_dict(ck["modules"]["text"])
+    text.eval()
+    return text, vocab, ck
+
+
+@torch.no_grad()
+def caption_embeddings(text, vocab, data, max_words):
+    """All captions of every clip embedded once: list per clip of [n_caps, text_dim]."""
+    out = []
+    for caps in data.captions:
+        ids, mask = encode_texts(vocab, caps, max_words)
+        out.append(text(ids, mask))
+    return out
+
+
+def pick_embeddings(embs, idx, rng):
+    return torch.stack([embs[i][rng.randrange(embs[i].shape[0])] for i in idx])
+
+
+def stage_lcm(args, cfg):
+    """Latent consistency distillation of the DDPM backbone (MotionLCM recipe, DDIM solver, skip k)."""
+    tc, lc = cfg["train"]["lcm"], cfg["lcm"]
+    data = MotionData(args.cache, "train")
+    lat = LatentSet(args, data)
+    text, vocab, ck = frozen_text(args, cfg)
+    teacher = Denoiser(denoiser_cfg(cfg))
+    teacher.load_state_dict(ck["modules"]["denoiser"])
+    teacher.eval()
+    student = Denoiser(denoiser_cfg(cfg, lc["guidance_dim"]))
+    missing = student.load_state_dict(ck["modules"]["denoiser"], strict=False)
+    assert set(missing.missing_keys) == {"cond_proj.weight"}, missing
+    ema = copy.deepcopy(student)
+    for p in list(teacher.parameters()) + list(ema.parameters()):
+        p.requires_grad_(False)
+    opt = adamw(student.parameters(), tc["lr"])
+    st = Stage(args, "lcm", {"student": student, "ema": ema}, opt, tc["steps"], warmup=100)
+    embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
+    sched = DDPMSchedule()
+    abar = sched.alphas_cumprod.float()
+    k = lc["ddim_k"]
+    rng = random.Random(7 + st.step)
+    torch.manual_seed(7 + st.step)
+    student.train()
+
+    def boundary(t):
+        cs, co = zip(*[lcm_boundary(int(x)) for x in t])
+        return torch.tensor(cs)[:, None, None], torch.tensor(co)[:, None, None]
+
+    def x0_of(z, eps, t):
+        a = abar[t][:, None, None]
+        return (z - (1 - a).sqrt() * eps) / a.sqrt()
+
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        b = tc["batch"]
+        idx = [rng.randrange(len(data)) for _ in range(b)]
+        z0 = lat.sample(idx)
+        emb = pick_embeddings(embs, idx, rng)
+        n = torch.randint(1, 1000 // k + 1, (b,))
+        t = n * k - 1                       # 99, 199, ..., 999
+        t_prev = (t - k).clamp(min=0)
+        w = lc["w_min"] + (lc["w_max"] - lc["w_min"]) * torch.rand(b)
+        zt = sched.add_noise(z0, torch.randn_like(z0), t)
+        cs, co = boundary(t)
+        pred = co * x0_of(zt, student(zt, t.float(), emb, w), t) + cs * zt
+        with torch.no_grad():
+            eps_c = teacher(zt, t.float(), emb)
+            eps_u = teacher(zt, t.float(), torch.zeros_like(emb))
+            x0_c, x0_u = x0_of(zt, eps_c, t), x0_of(zt, eps_u, t)
+            x0 = x0_c + w[:, None, None] * (x0_c - x0_u)
+            eps = eps_c + w[:, None, None] * (eps_c - eps_u)
+            ap = abar[t_prev][:, None, None]
+            z_prev = ap.sqrt() * x0 + (1 - ap).sqrt() * eps
+            z_prev = torch.where((t - k < 0)[:, None, None], x0, z_prev)
+            cs_p, co_p = boundary(t_prev)
+            target = co_p * x0_of(z_prev, ema(z_prev, t_prev.float(), emb, w), t_prev) + cs_p * z_prev
+            target = torch.where((t - k < 0)[:, None, None], x0, target)
+        c = lc["huber_c"]
+        loss = (torch.sqrt((pred - target) ** 2 + c * c) - c).mean()
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
+        opt.step()
+        with torch.no_grad():
+            for pe, ps in zip(ema.parameters(), student.parameters()):
+                pe.mul_(lc["ema"]).add_(ps.detach(), alpha=1 - lc["ema"])
+        st.tick({"loss": loss.item()})
+    st.save(final=st.done())
+
+
+def stage_flow(args, cfg):
+    """Rectified-flow backbone (eq. 3-4): z_t = (1 - t) z0 + t noise, target velocity noise - z0."""
+    tc = cfg["train"]["flow"]
+    data = MotionData(args.cache, "train")
+    lat = LatentSet(args, data)
+    text, vocab, _ = frozen_text(args, cfg)
+    embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
+    flow = Denoiser(denoiser_cfg(cfg))
+    opt = adamw(flow.parameters(), tc["lr"])
+    st = Stage(args, "flow", {"flow": flow}, opt, tc["steps"], warmup=300)
+    rng = random.Random(5 + st.step)
+    torch.manual_seed(5 + st.step)
+    flow.train()
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
+        z0 = lat.sample(idx)
+        emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
+        t = torch.rand(len(idx))
+        noise = torch.randn_like(z0)
+        zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
+        loss = F.mse_loss(flow(zt, 1000 * t, emb), noise - z0)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(flow.parameters(), 1.0)
+        opt.step()
+        st.tick({"loss": loss.item()})
+    st.save(final=st.done())
+
+
+def phase_cfg(cfg):
+    skel = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))
+    return {"parts": part_feature_indices(skel), "with_offset": cfg["phase"]["with_offset"],
+            "pae": {"hidden": cfg["phase"]["hidden"], "channels": cfg["phase"]["channels"],
+                    "window": cfg["phase"]["window"], "fps": cfg["fps"]}}
+
+
+def stage_pae(args, cfg):
+    """Stage I: one periodic autoencoder per body part, reconstruction of velocity windows (eq. 9)."""
+    tc = cfg["train"]["pae"]
+    data = MotionData(args.cache, "train")
+    ext = PhaseExtractor(phase_cfg(cfg))
+    opt = adamw(ext.parameters(), tc["lr"])
+    st = Stage(args, "pae", {"extractor": ext}, opt, tc["steps"], warmup=100)
+    n = cfg["phase"]["window"]
+    half = n // 2
+    rng = random.Random(3 + st.step)
+    torch.manual_seed(3 + st.step)
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        wins = []
+        for _ in range(tc["batch"]):
+            i = rng.randrange(len(data))
+            f = data.feats[i]
+            c = rng.randrange(f.shape[0])
+            pos = torch.arange(c - half, c + half + 1).clamp(0, f.shape[0] - 1)  # edge replication
+            wins.append(f[pos])
+        x = torch.stack(wins)  # [B, n, F]
+        losses = {}
+        total = 0.0
+        for p in PARTS:
+            v = ext.part_input(x, p).transpose(1, 2)  # [B, C, n]
+            y, _, _, _ = ext.parts[p](v)
+            l = F.mse_loss(y, v)
+            losses[p] = l.item()
+            total = total + l
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+        losses["loss"] = total.item()
+        st.tick(losses)
+    st.save(final=st.done())
+
+
+def frozen_extractor(args, cfg):
+    ck = load_final(args, "pae")
+    ext = PhaseExtractor(phase_cfg(cfg))
+    ext.load_state_dict(ck["modules"]["extractor"])
+    ext.eval()
+    for p in ext.parameters():
+        p.requires_grad_(False)
+    return ext
+
+
+@torch.no_grad()
+def reference_phases(ext, data, with_offset):
+    """Phase manifold of every clip, per frame: list of [T, phase_dim]."""
+    out = []
+    for f in data.feats:
+        params = ext.extract(f[None])
+        out.append(manifold({k: v[0] for k, v in params.items()}, with_offset))
+    return out
+
+
+def controlnet_cfg(cfg, guidance_dim):
+    cc = cfg["controlnet"]
+    phase_dim = len(PARTS) * cfg["phase"]["channels"] * (3 if cfg["phase"]["with_offset"] else 2)
+    return {"denoiser": denoiser_cfg(cfg, guidance_dim), "cond_hidden": cc["cond_hidden"],
+            "phase_encoder": {"phase_dim": phase_dim, "channels": cc["phase_channels"], "kernel": cc["kernel"],
+                              "n_latent": cfg["vae"]["n_latent"], "latent_dim": cfg["vae"]["latent_dim"]}}
+
+
+def stage_control(args, cfg, backbone_kind):
+    """Stage II: phase encoder + Phase ControlNet on a frozen backbone, L = L_DM + lambda L_phase (eq. 10-11)."""
+    tc, cc = cfg["train"]["control"], cfg["controlnet"]
+    data = MotionData(args.cache, "train")
+    lat = LatentSet(args, data)
+    text, vocab, _ = frozen_text(args, cfg)
+    embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
+    ext = frozen_extractor(args, cfg)
+    with_b = cfg["phase"]["with_offset"]
+    ref_cache = os.path.join(args.run, "ref_phase.pt")
+    if os.path.exists(ref_cache):
+        refs = torch.load(ref_cache)
+    else:
+        refs = reference_phases(ext, data, with_b)
+        torch.save(refs, ref_cache)
+    if backbone_kind == "lcm":
+        gdim = cfg["lcm"]["guidance_dim"]
+        backbone = Denoiser(denoiser_cfg(cfg, gdim))
+        backbone.load_state_dict(load_final(args, "lcm")["modules"]["ema"])
+    else:
+        gdim = 0
+        backbone = Denoiser(denoiser_cfg(cfg))
+        backbone.load_state_dict(load_final(args, "flow")["modules"]["flow"])
+    backbone.eval()
+    for p in backbone.parameters():
+        p.requires_grad_(False)
+    cn = PhaseControlNet(controlnet_cfg(cfg, gdim))
+    cn.init_from_backbone(backbone)
+    opt = adamw(cn.parameters(), tc["lr"])
+    name = "control-" + backbone_kind
+    st = Stage(args, name, {"controlnet": cn}, opt, tc["steps"], warmup=tc["warmup"])
+    sched = DDPMSchedule()
+    abar = sched.alphas_cumprod.float()
+    rng = random.Random(11 + st.step)
+    torch.manual_seed(11 + st.step)
+    cn.train()
+    stride = cc["phase_frame_stride"]
+    k_ch = cfg["phase"]["channels"]
+    w_default = cfg["sampling"]["lcm_guidance"]
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        b = tc["batch"]
+        idx = [rng.randrange(len(data)) for _ in range(b)]
+        z0 = lat.sample(idx)
+        emb = drop_text(pick_embeddings(embs, idx, rng), 0.1)
+        lens = torch.tensor([refs[i].shape[0] for i in idx])
+        tmax = int(lens.max())
+        phase = torch.zeros(b, tmax, refs[0].shape[1])
+        for j, i in enumerate(idx):
+            phase[j, : lens[j]] = refs[i]
+        control = cn.control_embedding(phase, lens)
+        noise = torch.randn_like(z0)
+        if backbone_kind == "lcm":
+            t = torch.randint(1, 11, (b,)) * 100 - 1
+            zt = sched.add_noise(z0, noise, t)
+            w = torch.full((b,), w_default)
+            res = cn(zt, t.float(), emb, control, guidance=w)
+            eps = backbone(zt, t.float(), emb, guidance=w, residuals=res)
+            a = abar[t][:, None, None]
+            x0 = (zt - (1 - a).sqrt() * eps) / a.sqrt()
+            cs, co = zip(*[lcm_boundary(int(x)) for x in t])
+            z_hat = torch.tensor(co)[:, None, None] * x0 + torch.tensor(cs)[:, None, None] * zt
+            l_dm = F.mse_loss(z_hat, z0)
+        else:
+            t = torch.rand(b)
+            zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
+            res = cn(zt, 1000 * t, emb, control)
+            v = backbone(zt, 1000 * t, emb, residuals=res)
+            l_dm = F.mse_loss(v, noise - z0)
+            z_hat = zt - t[:, None, None] * v
+        # Phase consistency through the frozen decoder and extractor, on a sub-batch, every stride-th frame.
+        sb = min(cc["phase_batch"], b)
+        sub_len = lens[:sb]
+        tm = int(sub_len.max())
+        mask = torch.arange(tm)[None] < sub_len[:, None]
+        x_hat = lat.decode(z_hat[:sb], tm, mask)
+        p_hat = manifold(ext.extract(x_hat, frame_stride=stride), with_b)  # [sb, T', D]
+        p_ref = phase[:sb, :tm][:, ::stride]
+        fmask = mask[:, ::stride].to(p_hat.dtype)[..., None]
+        part_keep = (torch.rand(sb, len(PARTS)) < 0.5)
+        part_keep[torch.arange(sb), torch.randint(0, len(PARTS), (sb,))] = True
+        dmask = part_keep.repeat_interleave(2 * k_ch, dim=1).to(p_hat.dtype)
+        if with_b:
+            dmask = torch.cat([dmask, part_keep.repeat_interleave(k_ch, dim=1).to(p_hat.dtype)], dim=1)
+        m = fmask * dmask[:, None, :]
+        l_phase = (m * (p_hat - p_ref).abs()).sum() / m.sum().clamp(min=1.0)
+        loss = l_dm + cc["lambda_phase"] * l_phase
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(cn.parameters(), 1.0)
+        opt.step()
+        st.tick({"loss": loss.item(), "dm": l_dm.item(), "phase": l_phase.item()}, every=25)
+    st.save(final=st.done())
+
+
+STAGES = {"vae": stage_vae, "pae": stage_pae, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
+          "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("stage", choices=sorted(STAGES))
+    ap.add_argument("--config", default="tools/bpc_ref/configs/shipped.json")
+    ap.add_argument("--cache", default="cache/motion")
+    ap.add_argument("--run", default="runs/shipped")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--max-minutes", type=float, default=None)
+    ap.add_argument("--steps", type=int, default=None, help="override the config's step count")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    if not os.path.isdir(args.cache):
+        sys.exit("no dataset cache at %s: run `python -m bpc_ref.dataset build` first" % args.cache)
+    os.makedirs(args.run, exist_ok=True)
+    cfg = json.load(open(args.config))
+    if args.steps is not None:
+        key = {"control-lcm": "control", "control-flow": "control"}.get(args.stage, args.stage)
+        cfg["train"][key]["steps"] = args.steps
+    STAGES[args.stage](args, cfg)
+
+
+if __name__ == "__main__":
+    main()
