@@ -28,6 +28,10 @@ target_include_directories(bpc_headers INTERFACE
 target_link_libraries(bpc_headers INTERFACE Eigen3::Eigen glm::glm nlohmann_json::nlohmann_json ZLIB::ZLIB
   OpenMP::OpenMP_CXX)
 target_compile_features(bpc_headers INTERFACE cxx_std_17)
+# Eigen puts GEMM packing buffers on the stack up to this size (default 128 KiB, else malloc per product):
+# 4 MiB keeps single-threaded paper-size products allocation-free (the no-allocation-after-first-call
+# promise). Must be the same in every TU, hence here. Eigen's multi-threaded GEMM still allocates.
+target_compile_definitions(bpc_headers INTERFACE EIGEN_STACK_ALLOCATION_LIMIT=4194304)
 if(BPC_NATIVE)
   target_compile_options(bpc_headers INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-march=native>)
 endif()

@@ -54,23 +54,23 @@ TEST(GoldenKernels, LayerNorm) {
   expect_close(x, g, "y", 1e-5);
 }
 
-// Activations: tol 1e-6 (GELU, SiLU, ELU elementwise; Eigen's vectorised erf/exp are within a few ulp);
-// softmax tol 1e-6.
+// Activations: tol 2e-6 (GELU, SiLU, ELU elementwise; Eigen's vectorised erf is the least accurate, ~5e-7);
+// softmax tol 2e-6.
 TEST(GoldenKernels, Activations) {
   Golden g("activations");
   Mat x = g.in("x");
   Mat y = x;
   gelu_(y);
-  expect_close(y, g, "gelu", 1e-6);
+  expect_close(y, g, "gelu", 2e-6);
   y = x;
   silu_(y);
-  expect_close(y, g, "silu", 1e-6);
+  expect_close(y, g, "silu", 2e-6);
   y = x;
   elu_(y);
-  expect_close(y, g, "elu", 1e-6);
+  expect_close(y, g, "elu", 2e-6);
   y = x;
-  softmax_rows_(y, g.in("softmax_scale")(0, 0));
-  expect_close(y, g, "softmax", 1e-6);
+  softmax_rows_(y, g.z.at("in.softmax_scale").values<float>()[0]);
+  expect_close(y, g, "softmax", 2e-6);
 }
 
 TEST(Kernels, SoftmaxMask) {

@@ -1,1 +1,358 @@
+// Skeleton tests: skeleton.json loading, features -> positions / rotations, BVH -> motion -> features against
+// tools/bpc_ref/features.py on a SYNTHETIC Bandai-hierarchy BVH (golden case pipeline_skeleton), the BVH writer
+// round trip, bad BVH inputs and the JSON output.
+// Tolerances (|err| / (1 + |ref|)): float64 paths 1e-9; float32 features 1e-6; round trip features -> BVH ->
+// features 2e-5 (6-decimal text, float32 features, re-integrated root).
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "bpc/core/npz.hpp"
+#include "bpc/skeleton/all.hpp"
+#include "golden.hpp"
+
+using namespace bpc;
+using namespace bpc::skel;
+
+namespace {
+
+const Skeleton& skeleton() {
+  static const Skeleton s = Skeleton::load(test::data_path("skeleton.json"));
+  return s;
+}
+const NpzFile& gold() {
+  static const NpzFile z = NpzFile::load(test::data_path("golden/pipeline_skeleton.npz"));
+  return z;
+}
+std::string synthetic_path() { return test::data_path("golden/pipeline_synthetic.bvh"); }
+std::string synthetic_text() {
+  std::ifstream f(synthetic_path());
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+Mat mat2(const NpyArray& a) {
+  std::vector<float> v = a.values<float>();
+  return ConstMatMap(v.data(), a.shape[0], a.shape[1]);
+}
+double err_pos(const std::vector<glm::dvec3>& got, const NpyArray& ref) {
+  std::vector<double> r = ref.values<double>();
+  EXPECT_EQ(r.size(), got.size() * 3);
+  double e = 0;
+  for (size_t i = 0; i < got.size() && 3 * i + 2 < r.size(); ++i)
+    for (int a = 0; a < 3; ++a) e = std::max(e, std::abs(got[i][a] - r[3 * i + a]) / (1 + std::abs(r[3 * i + a])));
+  return e;
+}
+double err_rot(const std::vector<glm::dmat3>& got, const NpyArray& ref) {  // ref [..., 3, 3] row-major
+  std::vector<double> r = ref.values<double>();
+  EXPECT_EQ(r.size(), got.size() * 9);
+  double e = 0;
+  for (size_t i = 0; i < got.size() && 9 * i + 8 < r.size(); ++i)
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) e = std::max(e, std::abs(at(got[i], a, b) - r[9 * i + 3 * a + b]));
+  return e;
+}
+double err_mat(const Mat& got, const Mat& ref) {
+  EXPECT_EQ(got.rows(), ref.rows());
+  EXPECT_EQ(got.cols(), ref.cols());
+  if (got.rows() != ref.rows() || got.cols() != ref.cols()) return 1e9;
+  return ((got - ref).array().abs() / (1 + ref.array().abs())).maxCoeff();
+}
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+std::vector<std::string> split_lines(const std::string& s) {
+  std::vector<std::string> v;
+  std::istringstream is(s);
+  std::string l;
+  while (std::getline(is, l)) v.push_back(l);
+  return v;
+}
+std::string join_lines(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& l : v) s += l + "\n";
+  return s;
+}
+int first_frame_line(const std::vector<std::string>& v) {  // 0-based index of the first motion line
+  for (size_t i = 0; i < v.size(); ++i)
+    if (v[i].rfind("Frame Time:", 0) == 0) return static_cast<int>(i) + 1;
+  return -1;
+}
+
+}  // namespace
+
+TEST(Skeleton, LoadsTheSharedDefinition) {
+  const Skeleton& s = skeleton();
+  EXPECT_EQ(s.n_joints(), 21);
+  EXPECT_EQ(s.names[0], "Hips");
+  EXPECT_EQ(s.parents[0], -1);
+  EXPECT_EQ(s.feature_dim(), 257);
+  EXPECT_EQ(s.fps, 20);
+  EXPECT_EQ(s.layout.at("ric").size(), 60);
+  EXPECT_EQ(s.layout.at("local_vel").start, 184);
+  EXPECT_EQ(s.contact_joints.size(), 4u);
+  EXPECT_EQ(s.bvh_source_root, "joint_Root");
+  // train.py part_feature_indices: local_vel of each part's joints
+  std::vector<int> idx = s.part_feature_indices("right_up");
+  ASSERT_EQ(idx.size(), 12u);
+  EXPECT_EQ(idx[0], 184 + 3 * s.joint_index("Shoulder_R"));
+  // the body parts of the JSON are the phase module's
+  phase::BodyParts bp = s.body_parts();
+  EXPECT_EQ(bp.parts(), phase::BodyParts::standard().parts());
+  EXPECT_EQ(bp.known_names(), phase::BodyParts::standard().known_names());
+  EXPECT_NE(error_of([&] { s.layout.at("velocity"); }).find("known: root_rot_vel"), std::string::npos);
+}
+
+TEST(Skeleton, MissingKeysAndBadValuesAreClearErrors) {
+  std::ifstream f(test::data_path("skeleton.json"));
+  const nlohmann::json full = nlohmann::json::parse(f);
+  for (const char* key : {"joints", "parents", "offsets", "feature_groups", "feature_dim", "foot_contact",
+                          "bvh_bind_rotations", "body_parts", "version"}) {
+    nlohmann::json d = full;
+    d.erase(key);
+    const std::string msg = error_of([&] { Skeleton::from_json(d, "sk.json"); });
+    EXPECT_NE(msg.find(std::string("sk.json': missing key '") + key + "'"), std::string::npos) << msg;
+  }
+  nlohmann::json d = full;
+  d["fps"] = "twenty";
+  EXPECT_NE(error_of([&] { Skeleton::from_json(d, "sk.json"); }).find("bad value of 'fps'"), std::string::npos);
+  d = full;
+  d["parents"][3] = 7;
+  EXPECT_NE(error_of([&] { Skeleton::from_json(d, "sk.json"); }).find("parents must come first"), std::string::npos);
+  d = full;
+  d["feature_dim"] = 263;
+  EXPECT_NE(error_of([&] { Skeleton::from_json(d, "sk.json"); }).find("feature_dim 263"), std::string::npos);
+  EXPECT_NE(error_of([] { Skeleton::load("/nonexistent/skeleton.json"); }).find("cannot open"), std::string::npos);
+  EXPECT_NE(error_of([] { Skeleton::parse("{ not json", "x.json"); }).find("x.json': bad JSON"), std::string::npos);
+}
+
+TEST(Rotation, HelpersAreConsistent) {
+  const double ang[3] = {30.0, -20.0, 75.0};
+  glm::dmat3 r = euler_to_matrix(ang, "ZXY");
+  auto e = matrix_to_euler_zxy(r);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(e[i], ang[i], 1e-9);
+  glm::dmat3 r2 = quat_to_mat(mat_to_quat(r));
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) EXPECT_NEAR(at(r, a, b), at(r2, a, b), 1e-12);
+  auto d6 = mat_to_6d(r);
+  glm::dmat3 r3 = rot6d_to_mat(d6.data());
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) EXPECT_NEAR(at(r, a, b), at(r3, a, b), 1e-12);
+  glm::dvec3 z = rot_y(0.5) * glm::dvec3(0, 0, 1);
+  EXPECT_NEAR(z.x, std::sin(0.5), 1e-15);
+}
+
+// BVH -> motion -> features on the synthetic file: the same numbers as features.load_bvh_motion +
+// motion_to_features (30 fps -> 20 fps resampling, joint_Root folding, median offsets, canonicalisation).
+TEST(Skeleton, BvhToFeaturesMatchesPython) {
+  const Skeleton& s = skeleton();
+  Motion m = read_bvh_motion(synthetic_path(), s);
+  EXPECT_EQ(m.n_frames, 20);
+  const double ep = err_pos(m.positions, gold().at("motion.positions"));
+  const double er = err_rot(m.rotations, gold().at("motion.rotations"));
+  const double eo = err_pos(m.offsets, gold().at("motion.offsets"));
+  std::printf("[ golden ] bvh motion: positions %.3g rotations %.3g offsets %.3g\n", ep, er, eo);
+  EXPECT_LE(ep, 1e-9);
+  EXPECT_LE(er, 1e-9);
+  EXPECT_LE(eo, 1e-9);
+  const Mat F = bvh_to_features(synthetic_path(), s);
+  const double ef = err_mat(F, mat2(gold().at("features")));
+  std::printf("[ golden ] bvh features: %.3g\n", ef);
+  EXPECT_LE(ef, 1e-6);
+  const double eraw = err_mat(motion_to_features(m, s, false), mat2(gold().at("features_raw")));
+  EXPECT_LE(eraw, 1e-6);
+}
+
+// features -> joint positions (recover_from_ric) and local rotations (6D Gram-Schmidt), on clean features and
+// on noisy ones (non-orthonormal 6D).
+TEST(Skeleton, FeaturesToPositionsAndRotationsMatchPython) {
+  const Skeleton& s = skeleton();
+  for (const char* k : {"clean", "noisy"}) {
+    const Mat f = mat2(gold().at(std::string("in.") + k));
+    const double ep = err_pos(recover_from_ric(f, s), gold().at(std::string("positions.") + k));
+    const double er = err_rot(features_to_local_rotations(f, s), gold().at(std::string("rotations.") + k));
+    std::printf("[ golden ] features -> positions (%s) %.3g, rotations %.3g\n", k, ep, er);
+    EXPECT_LE(ep, 1e-9);
+    EXPECT_LE(er, 1e-9);
+  }
+  const Mat f = mat2(gold().at("in.clean"));
+  std::vector<bool> c = foot_contacts(f, s);
+  ASSERT_EQ(c.size(), static_cast<size_t>(f.rows()) * 4);
+  for (Eigen::Index t = 0; t < f.rows(); ++t)
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(c[t * 4 + k], f(t, s.layout.at("foot_contact").start + k) > 0.5f);
+  EXPECT_THROW(recover_from_ric(Mat::Zero(3, 100), s), Error);
+}
+
+// features -> BVH -> read -> features: close to the input (the last row is lost: velocities need frame t+1).
+TEST(Skeleton, BvhRoundTrip) {
+  const Skeleton& s = skeleton();
+  const Mat F = mat2(gold().at("features"));
+  Motion m = features_to_motion(F, s);
+  for (bool six : {false, true}) {
+    BvhWriteOptions opt;
+    opt.all_position_channels = six;
+    const std::string text = motion_to_bvh(m, s, opt);
+    EXPECT_NE(text.find("Frame Time: 0.05\n"), std::string::npos);
+    EXPECT_NE(text.find("ROOT joint_Root"), std::string::npos);
+    Bvh b = parse_bvh(text, "roundtrip.bvh");
+    EXPECT_EQ(b.n_frames, m.n_frames);
+    EXPECT_EQ(b.n_channels, six ? 22 * 6 : 6 + 6 + 20 * 3);
+    Motion m2 = bvh_to_motion(b, s);
+    ASSERT_EQ(m2.n_frames, m.n_frames);
+    const Mat F2 = motion_to_features(m2, s);
+    const double e = err_mat(F2, F.topRows(F.rows() - 1));
+    std::printf("[ golden ] round trip features -> BVH (%d channels) -> features: %.3g\n", six ? 6 : 3, e);
+    EXPECT_LE(e, 2e-5);
+    double ep = 0;  // the rotations survive the text
+    for (size_t i = 0; i < m.rotations.size(); ++i)
+      for (int a = 0; a < 3; ++a)
+        for (int c = 0; c < 3; ++c) ep = std::max(ep, std::abs(at(m.rotations[i], a, c) - at(m2.rotations[i], a, c)));
+    EXPECT_LE(ep, 1e-6);
+  }
+  // write_bvh to a file and read it back
+  const std::string path = ::testing::TempDir() + "bpc_roundtrip.bvh";
+  write_bvh(path, m, s);
+  EXPECT_EQ(read_bvh_motion(path, s).n_frames, m.n_frames);
+  std::remove(path.c_str());
+  EXPECT_THROW(write_bvh("/nonexistent/dir/x.bvh", m, s), Error);
+}
+
+TEST(Skeleton, BvhResamplesToModelFps) {
+  const Skeleton& s = skeleton();
+  Motion m = features_to_motion(mat2(gold().at("features")), s);  // 19 frames
+  std::string text = motion_to_bvh(m, s);
+  const size_t p = text.find("Frame Time: 0.05");
+  text.replace(p, 16, "Frame Time: 0.025");  // now 40 fps: 18 intervals = 0.45 s -> 10 frames at 20 fps
+  Motion r = bvh_to_motion(parse_bvh(text, "fast.bvh"), s);
+  EXPECT_EQ(r.n_frames, 10);
+  EXPECT_EQ(r.fps, 20);
+  // frame k of the result is frame 2k of the file
+  for (int k = 0; k < 10; ++k) EXPECT_NEAR(glm::length(r.pos(k, 5) - m.pos(2 * k, 5)), 0.0, 0.05);
+}
+
+TEST(Skeleton, BadBvhInputsNameFileAndLine) {
+  const Skeleton& s = skeleton();
+  const std::string good = synthetic_text();
+  const std::vector<std::string> L = split_lines(good);
+  const int f0 = first_frame_line(L);
+  ASSERT_GT(f0, 0);
+  auto parse_err = [&](const std::string& text) { return error_of([&] { bvh_to_motion(parse_bvh(text, "bad.bvh"), s); }); };
+  auto expect_msg = [&](const std::string& msg, const std::string& a, const std::string& b) {
+    EXPECT_NE(msg.find(a), std::string::npos) << msg;
+    EXPECT_NE(msg.find(b), std::string::npos) << msg;
+  };
+  auto replace_line = [&](int i, const std::string& l) {
+    std::vector<std::string> v = L;
+    v[i] = l;
+    return join_lines(v);
+  };
+  EXPECT_EQ(parse_err(good), "");
+  // unknown joint name
+  {
+    std::string t = good;
+    t.replace(t.find("JOINT Spine"), 11, "JOINT Spline");
+    expect_msg(parse_err(t), "bad.bvh:10: unknown joint 'Spline'", "Hips, Spine");
+  }
+  // wrong parent (Neck and Head swapped)
+  {
+    std::string t = good;
+    t.replace(t.find("JOINT Neck"), 10, "JOINT XXXX");
+    t.replace(t.find("JOINT Head"), 10, "JOINT Neck");
+    t.replace(t.find("JOINT XXXX"), 10, "JOINT Head");
+    expect_msg(parse_err(t), "bad.bvh:", "has parent");
+  }
+  // wrong channel count on a frame line
+  {
+    std::string l = L[f0 + 2];
+    l = l.substr(0, l.rfind(' '));
+    expect_msg(parse_err(replace_line(f0 + 2, l)), "bad.bvh:" + std::to_string(f0 + 3) + ": expected 132 values, got 131", "");
+  }
+  // non-numeric token, NaN, inf
+  for (const char* tok : {"abc", "nan", "inf", "1.0.0", "--1"}) {
+    std::string l = L[f0 + 4];
+    l = l.substr(0, l.rfind(' ')) + " " + tok;
+    expect_msg(parse_err(replace_line(f0 + 4, l)), "bad.bvh:" + std::to_string(f0 + 5) + ":", tok);
+  }
+  // zero frames, absurd frame times, missing frames, extra frames
+  expect_msg(parse_err(replace_line(f0 - 2, "Frames: 0")), "bad.bvh:" + std::to_string(f0 - 1) + ": the file has zero frames", "");
+  expect_msg(parse_err(replace_line(f0 - 1, "Frame Time: 0")), "absurd frame time", std::to_string(f0) + ":");
+  expect_msg(parse_err(replace_line(f0 - 1, "Frame Time: 5")), "absurd frame time", "");
+  expect_msg(parse_err(replace_line(f0 - 1, "Frame Time: x")), "bad frame time", "");
+  expect_msg(parse_err(replace_line(f0 - 2, "Frames: 40")), "bad.bvh: header says 40 frames but only 31", "");
+  expect_msg(parse_err(replace_line(f0 - 2, "Frames: 30")), "more motion lines", "");
+  // hierarchy errors
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n  OFFSET 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.05\n\n"), "bad.bvh:4: OFFSET needs 3 numbers", "");
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n  CHANNELS 2 Xposition\n}\n"), "bad.bvh:4: CHANNELS declares 2 channels but lists 1", "");
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n  CHANNELS 1 Wrotation\n}\n"), "unknown channel 'Wrotation'", "");
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n}\n}\n"), "bad.bvh:5: unbalanced '}'", "");
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n"), "bad.bvh: no MOTION section", "");
+  expect_msg(parse_err("MOTION\n"), "bad.bvh:1: expected HIERARCHY", "");
+  expect_msg(parse_err("HIERARCHY\nROOT a\n{\n  FOO 1\n}\n"), "bad.bvh:4: unexpected token", "");
+  // missing joint: drop the last leaf (Toes_R, last in the writer's depth-first order) and its 3 values
+  {
+    Motion m = features_to_motion(mat2(gold().at("features")), s);
+    std::vector<std::string> v = split_lines(motion_to_bvh(m, s));
+    std::vector<std::string> out;
+    bool skipping = false;
+    int depth = 0;
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (v[i].find("JOINT Toes_R") != std::string::npos) {
+        skipping = true;
+        depth = 0;
+        continue;
+      }
+      if (skipping) {
+        if (v[i].find('{') != std::string::npos) ++depth;
+        if (v[i].find('}') != std::string::npos && --depth == 0) skipping = false;
+        continue;
+      }
+      out.push_back(v[i]);
+    }
+    const int g0 = first_frame_line(out);
+    for (size_t i = g0; i < out.size(); ++i)
+      for (int k = 0; k < 3; ++k) out[i] = out[i].substr(0, out[i].rfind(' '));
+    expect_msg(parse_err(join_lines(out)), "bad.bvh: missing joints of the Bandai skeleton: Toes_R", "");
+  }
+  // a single frame parses but cannot become a motion
+  {
+    std::vector<std::string> v(L.begin(), L.begin() + f0 + 1);
+    v[f0 - 2] = "Frames: 1";
+    expect_msg(parse_err(join_lines(v)), "bad.bvh: only 1 frames", "");
+  }
+  expect_msg(error_of([] { read_bvh("/nonexistent/x.bvh"); }), "BVH file not found: /nonexistent/x.bvh", "");
+}
+
+TEST(Skeleton, JsonOutput) {
+  const Skeleton& s = skeleton();
+  Motion m = features_to_motion(mat2(gold().at("features")), s);
+  nlohmann::json j = motion_to_json(m, s);
+  EXPECT_EQ(j["format"], "bpc-motion");
+  EXPECT_EQ(j["fps"], 20.0);
+  EXPECT_EQ(j["n_frames"], m.n_frames);
+  EXPECT_EQ(j["joints"].size(), 21u);
+  EXPECT_EQ(j["joints"][0], "Hips");
+  ASSERT_EQ(j["positions"].size(), static_cast<size_t>(m.n_frames));
+  ASSERT_EQ(j["positions"][3].size(), 21u);
+  EXPECT_DOUBLE_EQ(j["positions"][3][7][1].get<double>(), m.pos(3, 7).y);
+  const auto& q = j["rotations"][5][9];
+  glm::dquat qq(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
+  EXPECT_NEAR(qq.w * qq.w + qq.x * qq.x + qq.y * qq.y + qq.z * qq.z, 1.0, 1e-12);
+  glm::dmat3 r = quat_to_mat(qq);
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) EXPECT_NEAR(at(r, a, b), at(m.rot(5, 9), a, b), 1e-9);
+  nlohmann::json back = nlohmann::json::parse(motion_to_json_string(m, s));
+  EXPECT_EQ(back["parents"], j["parents"]);
+  Motion bad = m;
+  bad.positions.pop_back();
+  EXPECT_THROW(motion_to_json(bad, s), Error);
+}

@@ -1,6 +1,6 @@
 // Transformer layers and skip transformers against golden files. Deeper stacks accumulate float32 rounding
-// through post-norm layers: tol 2e-5 for one layer, 5e-5 for 5-block stacks, per element
-// |got - ref| <= tol * (1 + |ref|).
+// through post-norm layers; measured ~5e-7 for one layer and ~9e-7 for 5-block stacks, so tol 1e-5 for both,
+// per element |got - ref| <= tol * (1 + |ref|).
 #include <gtest/gtest.h>
 
 #include "bpc/nn/nn.hpp"
@@ -12,7 +12,7 @@ using bpc::test::expect_close;
 using bpc::test::Golden;
 
 namespace {
-constexpr int D = 32, H = 4, FF = 64;
+constexpr int D = 16, H = 4, FF = 32;  // as tools/bpc_ref/golden.py
 }
 
 TEST(GoldenTransformer, EncoderLayer) {
@@ -24,7 +24,7 @@ TEST(GoldenTransformer, EncoderLayer) {
   Mat x = g.in("x");
   const Mask m = g.mask("mask");
   layer.forward_(x, nullptr, &m, nullptr, s);
-  expect_close(x, g, "y", 2e-5);
+  expect_close(x, g, "y", 1e-5);
 }
 
 TEST(GoldenTransformer, DecoderLayer) {
@@ -37,7 +37,7 @@ TEST(GoldenTransformer, DecoderLayer) {
   const Mat mem = g.in("memory");
   const Mask mm = g.mask("memory_mask");
   layer.forward_(x, &mem, nullptr, &mm, s);
-  expect_close(x, g, "y", 2e-5);
+  expect_close(x, g, "y", 1e-5);
   EXPECT_THROW(layer.forward_(x, nullptr, nullptr, nullptr, s), Error);
 }
 
@@ -72,13 +72,13 @@ void run_skip(const char* name, bool decoder, bool final_norm) {
   for (int rep = 0; rep < 2; ++rep) {
     Mat x = x0;
     st.forward_(x, decoder ? &mem : nullptr, &m, decoder ? &mm : nullptr, &res, &blocks, s);
-    expect_close(x, g, "y", 5e-5);
+    expect_close(x, g, "y", 1e-5);
     ASSERT_EQ(blocks.size(), 5u);
-    for (int l = 0; l < c.n_layers; ++l) expect_close(blocks[l], g, "block." + std::to_string(l), 5e-5);
+    for (int l = 0; l < c.n_layers; ++l) expect_close(blocks[l], g, "block." + std::to_string(l), 1e-5);
   }
   Mat x = x0;
   st.forward_(x, decoder ? &mem : nullptr, &m, decoder ? &mm : nullptr, nullptr, nullptr, s);
-  expect_close(x, g, "y_plain", 5e-5);
+  expect_close(x, g, "y_plain", 1e-5);
   std::vector<Mat> short_res(2);
   EXPECT_THROW(st.forward_(x, decoder ? &mem : nullptr, &m, nullptr, &short_res, nullptr, s), Error);
 }

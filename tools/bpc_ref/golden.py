@@ -68,22 +68,29 @@ def randomize_(module, g):
 
 def weights(module, prefix="w."):
     """state_dict as float32 arrays under `prefix` (exact: values were float32-representable)."""
-    return {prefix + k: v.detach().float().numpy() for k, v in module.state_dict().items()}
+    return {prefix + k: f32(v) for k, v in module.state_dict().items()}
 
 
 def f32(x):
-    return x.detach().float().numpy() if torch.is_tensor(x) else np.asarray(x, dtype=np.float32)
+    """float32 C-order array (the C++ reader refuses Fortran order, e.g. a saved transpose)."""
+    return np.ascontiguousarray(x.detach().float().numpy() if torch.is_tensor(x) else np.asarray(x, dtype=np.float32))
 
 
 def f64(x):
-    return x.detach().double().numpy() if torch.is_tensor(x) else np.asarray(x, dtype=np.float64)
+    """float64 C-order array."""
+    return np.ascontiguousarray(x.detach().double().numpy() if torch.is_tensor(x) else np.asarray(x, dtype=np.float64))
 
 
 def mask_array(m):
-    return m.detach().numpy().astype(np.int64)
+    return np.ascontiguousarray(m.detach().numpy().astype(np.int64))
 
 
 def save(out_dir, name, arrays):
+    """Writes <out_dir>/<name>.npz (deflate); every array must be C-contiguous."""
+    for k, v in arrays.items():
+        v = np.asarray(v)
+        if v.ndim > 1 and not v.flags.c_contiguous:
+            raise ValueError("golden %s: array %s is not C-contiguous" % (name, k))
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, name + ".npz")
     np.savez_compressed(path, **arrays)
@@ -189,7 +196,7 @@ def _guidance():
 
 # ----------------------------------------------------------------------------------------------- layers
 
-D, H, FF, T, TK = 32, 4, 64, 9, 5
+D, H, FF, T, TK = 16, 4, 32, 9, 5
 
 
 @case("encoder_layer")
@@ -284,6 +291,8 @@ def main():
         except ModuleNotFoundError as e:
             if e.name != mod:
                 raise
+    # Run as `-m bpc_ref.golden` this file is __main__, while extra modules register into bpc_ref.golden.
+    CASES.update(importlib.import_module("bpc_ref.golden").CASES)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="data/golden")
     ap.add_argument("--only", nargs="*", help="case names to (re)generate")

@@ -100,6 +100,8 @@ def apply_edits(params, edits, with_offset=False):
     t_len = out["A"].shape[0]
     for e in edits:
         kind = e["kind"]
+        if not math.isfinite(e["value"]):
+            raise ValueError("edit of %s.%s: value must be finite" % (e["part"], kind))
         if kind == "B" and not with_offset:
             raise ValueError("edit of the offset B: this model's phase manifold does not carry B")
         if kind not in ("A", "F", "S", "B"):
@@ -135,8 +137,14 @@ def parse_edit(text):
     if not m:
         raise ValueError("cannot parse edit %r (expected e.g. right_arm.A*=1.5 or legs.S+=0.125)" % text)
     part, kind, ch, op, val, s, e, b = m.groups()
-    resolve_part(part)
+    try:
+        resolve_part(part)
+        value = float(val)
+    except ValueError as err:
+        raise ValueError("edit %r: %s" % (text, "bad number %r" % val if "part" not in str(err) else err))
+    if not math.isfinite(value):
+        raise ValueError("edit %r: value must be finite" % text)
     if (kind in "AF") != (op == "*="):
         raise ValueError("edit %r: A and F are scaled (*=), S and B are shifted (+=)" % text)
-    return {"part": part, "kind": kind, "channel": None if ch is None else int(ch), "value": float(val),
+    return {"part": part, "kind": kind, "channel": None if ch is None else int(ch), "value": value,
             "start": None if s is None else int(s), "end": None if e is None else int(e), "blend": int(b or 0)}

@@ -160,8 +160,9 @@ def main(argv=None):
     emb = m.embed(args.text)
     x = m.generate(emb, args.frames, args.seed, args.sampler)
     if args.edit:
-        p = apply_edits(m.extract_phase(x), [parse_edit(e) for e in args.edit])
-        x = m.generate(emb, args.frames, args.seed, args.sampler, phase=manifold(p))
+        with_b = m.extractor.cfg["with_offset"]
+        p = apply_edits(m.extract_phase(x), [parse_edit(e) for e in args.edit], with_b)
+        x = m.generate(emb, args.frames, args.seed, args.sampler, phase=manifold(p, with_b))
     from .features import recover_from_ric
     pos = recover_from_ric(m.denormalise(x).float())
     if args.png:

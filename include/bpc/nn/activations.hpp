@@ -24,10 +24,12 @@ inline void silu_(Mat& x) {
   a = a / (1.0f + (-a).exp());
 }
 
-/// ELU with alpha = 1: x for x > 0, expm1(x) otherwise. In place.
+/// ELU with alpha = 1: x for x > 0, exp(x) - 1 otherwise. In place. Written as
+/// max(x, 0) + (exp(min(x, 0)) - 1) so it vectorises (Eigen's select does not); exact for x > 0, absolute
+/// error below ~1e-7 near 0 (vs expm1).
 inline void elu_(Mat& x) {
   auto a = x.array();
-  a = (a > 0.0f).select(a, a.expm1());
+  a = a.max(0.0f) + (a.min(0.0f).exp() - 1.0f);
 }
 
 /// Row-wise numerically stable softmax of `scale * x`, in place. `mask` (nullable, one entry per column,

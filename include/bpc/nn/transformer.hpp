@@ -20,7 +20,8 @@ class TransformerLayer {
  public:
   /// Buffers shared by every layer of a stack (one call at a time).
   struct Scratch {
-    MultiheadAttention::Scratch attn;
+    MultiheadAttention::Scratch attn;   ///< self-attention buffers
+    MultiheadAttention::Scratch cross;  ///< cross-attention buffers (separate: other shapes, no re-allocation)
     Mat a;  ///< [T, d] sub-layer output
     Mat h;  ///< [T, ff] feed-forward hidden
   };
@@ -51,7 +52,7 @@ class TransformerLayer {
     const LayerNorm* ff_norm = &norm2_;
     if (decoder_) {
       BPC_CHECK(memory != nullptr, "DecoderLayer: memory is required");
-      cross_attn_.cross_forward(x, *memory, memory_key_padding_mask, s.a, s.attn);
+      cross_attn_.cross_forward(x, *memory, memory_key_padding_mask, s.a, s.cross);
       x += s.a;
       norm2_.forward_(x);
       ff_norm = &norm3_;

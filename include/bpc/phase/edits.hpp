@@ -44,14 +44,15 @@ struct PhaseEdit {
   std::optional<int> end;      ///< one past the last frame (empty: the clip length)
   int blend = 0;               ///< ramp length in frames outside each edge of the range
 
-  /// The edit as an edit string that parse_edit reads back (value printed with 17 significant digits).
+  /// The edit as an edit string (value printed with 17 significant digits). parse_edit reads it back to the
+  /// same edit whenever there is no range or the range has an end (an open end prints as "<end>").
   std::string to_string() const {
     std::ostringstream os;
     os.precision(17);
     os << part << '.' << kind;
     if (channel) os << '.' << *channel;
     os << ((kind == 'A' || kind == 'F') ? "*=" : "+=") << value;
-    if (start || end || blend) {
+    if (start || end) {
       os << '@' << start.value_or(0) << ':';
       if (end) os << *end; else os << "<end>";
       if (blend) os << ':' << blend;

@@ -1,0 +1,110 @@
+// bpc/model/denoiser.hpp - the latent denoiser (bpc_ref.models.Denoiser, MotionLCM V2 layout) and its
+// head-less variant, the ControlNet trunk.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "bpc/core/config.hpp"
+#include "bpc/core/tensor.hpp"
+#include "bpc/core/weights.hpp"
+#include "bpc/model/model_config.hpp"
+#include "bpc/nn/activations.hpp"
+#include "bpc/nn/linear.hpp"
+#include "bpc/nn/transformer.hpp"
+
+namespace bpc::model {
+
+/// Denoiser: tokens [latent_pre(z) (n_latent rows); time token; text token] + query_pos -> skip transformer
+/// encoder -> latent_post of the first n_latent tokens. The time token is
+/// time_linear_2(silu(time_linear_1(sinusoid(t, time_dim) [+ cond_proj(guidance_embedding(w))]))).
+/// Tensors: latent_pre, time_linear_1, time_linear_2, cond_proj (no bias; only when guidance_dim > 0),
+/// text_proj, query_pos [n_latent + 2, d], transformer.*, latent_post (with_head only; with_head also
+/// means the transformer's final norm).
+///
+/// Immutable after construction; one Workspace per thread (no allocation after the first call).
+class Denoiser {
+ public:
+  struct Workspace {
+    nn::SkipTransformer::Scratch st;
+    Mat x;                    ///< tokens [n_latent + 2, d]
+    Mat lat;                  ///< [n_latent, d]
+    Mat temb, gemb, tc, t1, t2;  ///< time-token pipeline [1, *]
+    Mat text;                 ///< [1, d]
+  };
+
+  Denoiser() = default;
+  /// `with_head` false builds the ControlNet trunk (no final norm, no latent_post).
+  Denoiser(const Config& cfg, WeightMap w, bool with_head = true)
+      : Denoiser(DenoiserConfig::from(cfg), std::move(w), with_head) {}
+  Denoiser(const DenoiserConfig& c, WeightMap w, bool with_head = true) : c_(c), with_head_(with_head) {
+    const std::int64_t d = c.d_model;
+    latent_pre_ = nn::Linear(w.scope("latent_pre."), c.latent_dim, d);
+    time_linear_1_ = nn::Linear(w.scope("time_linear_1."), c.time_dim, d);
+    time_linear_2_ = nn::Linear(w.scope("time_linear_2."), d, d);
+    if (c.guidance_dim > 0) cond_proj_ = nn::Linear(w.scope("cond_proj."), c.guidance_dim, c.time_dim, false);
+    text_proj_ = nn::Linear(w.scope("text_proj."), c.text_dim, d);
+    query_pos_ = w.take_mat("query_pos", c.n_latent + 2, d);
+    transformer_ = nn::SkipTransformer(w.scope("transformer."), {d, c.n_heads, c.ff_size, c.n_layers, false, with_head});
+    if (with_head) latent_post_ = nn::Linear(w.scope("latent_post."), d, c.latent_dim);
+    if (with_head) detail::check_scope_used(w, "Denoiser");  // the trunk lives inside a ControlNet's file
+  }
+
+  /// Prediction (epsilon or velocity) out [n_latent, latent_dim] for z [n_latent, latent_dim] at time-step
+  /// value `timestep` (DDPM step 0..999, or 1000 t for flow), text_emb [1, text_dim] (zeros = unconditional).
+  /// `guidance`: the LCM guidance scale w, required when guidance_dim > 0 (ignored otherwise, as in Python).
+  /// `residuals`: nullable; n_layers ControlNet residuals [n_latent + 2, d] added to the block outputs.
+  void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
+               const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
+    BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
+    tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
+    latent_post_.forward(ws.x.topRows(c_.n_latent), out);
+  }
+
+  /// The transformer's n_layers block outputs [n_latent + 2, d] (ControlNet trunk; the final norm, when
+  /// there is one, is not part of the blocks).
+  void trunk(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
+             std::vector<Mat>& blocks, Workspace& ws) const {
+    tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
+  }
+
+  /// The input tokens into ws.x [n_latent + 2, d] (models.Denoiser.tokens).
+  void tokens(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
+              Workspace& ws) const {
+    detail::check_shape(z, c_.n_latent, c_.latent_dim, "Denoiser", "z");
+    detail::check_shape(text_emb, 1, c_.text_dim, "Denoiser", "text embedding");
+    detail::timestep_sinusoid_into(ws.temb, timestep, c_.time_dim);
+    if (c_.guidance_dim > 0) {
+      BPC_CHECK(guidance.has_value(), "Denoiser: this denoiser embeds the guidance scale (guidance_dim ",
+                c_.guidance_dim, "): pass guidance");
+      detail::guidance_embedding_into(ws.gemb, *guidance, c_.guidance_dim);
+      cond_proj_.forward(ws.gemb, ws.tc);
+      ws.temb += ws.tc;
+    }
+    time_linear_1_.forward(ws.temb, ws.t1);
+    nn::silu_(ws.t1);
+    time_linear_2_.forward(ws.t1, ws.t2);
+    text_proj_.forward(text_emb, ws.text);
+    latent_pre_.forward(z, ws.lat);
+    const std::int64_t n = c_.n_latent;
+    ws.x.resize(n + 2, c_.d_model);
+    ws.x.topRows(n) = ws.lat;
+    ws.x.row(n) = ws.t2;
+    ws.x.row(n + 1) = ws.text;
+    ws.x += query_pos_;
+  }
+
+  const DenoiserConfig& config() const { return c_; }
+  bool with_head() const { return with_head_; }
+
+ private:
+  DenoiserConfig c_;
+  bool with_head_ = true;
+  nn::Linear latent_pre_, time_linear_1_, time_linear_2_, cond_proj_, text_proj_, latent_post_;
+  Mat query_pos_;
+  nn::SkipTransformer transformer_;
+};
+
+}  // namespace bpc::model

@@ -1,0 +1,8 @@
+// bpc/skeleton/all.hpp - the skeleton module: skeleton.json, rotations, features <-> motion, BVH, JSON output.
+#pragma once
+
+#include "bpc/skeleton/bvh.hpp"
+#include "bpc/skeleton/features.hpp"
+#include "bpc/skeleton/json_output.hpp"
+#include "bpc/skeleton/rotation.hpp"
+#include "bpc/skeleton/skeleton.hpp"

@@ -1,0 +1,539 @@
+// Model components (include/bpc/model) against tools/bpc_ref/golden_models.py: tiny random models (every
+// parameter random, the ControlNet's zero-initialised projections included), float64 references.
+// Tolerances are per element |got - ref| <= tol * (1 + |ref|), stated next to each check; float32 rounding
+// through 3-block post-norm stacks stays near 1e-6, so the tolerances leave a margin of about 10x.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <thread>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "bpc/model/all.hpp"
+#include "golden.hpp"
+
+using namespace bpc;
+using namespace bpc::model;
+using bpc::test::data_path;
+using bpc::test::expect_close;
+using bpc::test::Golden;
+
+// ---- allocation counting (glibc): every heap allocation, Eigen's included, goes through malloc ----------
+extern "C" void* __libc_malloc(size_t);
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<long> g_mallocs{0};
+}  // namespace
+extern "C" void* malloc(size_t n) {
+  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __libc_malloc(n);
+}
+
+namespace {
+
+/// Heap allocations made by f().
+template <class F>
+long count_mallocs(F&& f) {
+  g_mallocs = 0;
+  g_counting = true;
+  f();
+  g_counting = false;
+  return g_mallocs.load();
+}
+
+Config config_of(const Golden& g) {
+  std::string s;
+  for (auto v : g.z.at("in.config_json").values<std::int64_t>()) s += static_cast<char>(v);
+  return Config::parse(s, "golden config");
+}
+
+double scalar(const Golden& g, const std::string& name) { return g.z.at("in." + name).values<double>()[0]; }
+
+std::vector<std::int64_t> ints(const Golden& g, const std::string& name) {
+  return g.z.at("in." + name).values<std::int64_t>();
+}
+
+/// A WeightMap over the golden file's "w." tensors with some of them replaced (tests of bad / zero weights).
+WeightMap edited_weights(const Golden& g, const std::string& prefix,
+                         const std::function<void(std::map<std::string, NpyArray>&)>& edit) {
+  std::map<std::string, NpyArray> a = g.z.with_prefix(prefix).arrays();
+  edit(a);
+  return WeightMap(NpzFile::from_arrays(std::move(a), "edited " + prefix));
+}
+
+}  // namespace
+
+// ============================================================================================ MotionVAE
+
+// Encoder: tol 2e-5 (3-block encoder + final norm + projection). Decoder: tol 2e-5.
+TEST(GoldenModels, MotionVAE) {
+  Golden g("model_vae");
+  WeightMap w = g.weights();
+  MotionVAE vae(config_of(g), w);
+  w.finish();
+  MotionVAE::Workspace ws;
+  Mat mu, logvar, y;
+  for (int rep = 0; rep < 2; ++rep) {  // the second run reuses the workspace
+    vae.encode(g.in("x"), mu, logvar, ws);
+    expect_close(mu, g, "mu", 2e-5);
+    expect_close(logvar, g, "logvar", 2e-5);
+    vae.decode(g.in("z"), 7, y, ws);
+    expect_close(y, g, "decoded", 2e-5);
+  }
+  vae.encode(g.in("x_max"), mu, logvar, ws);
+  expect_close(mu, g, "mu_max", 2e-5);
+  vae.decode(g.in("z"), 12, y, ws);
+  expect_close(y, g, "decoded_max", 2e-5);
+  vae.decode(g.in("z"), 1, y, ws);
+  expect_close(y, g, "decoded_1", 2e-5);
+
+  // Latent statistics and the un-normalisation z * std + mean.
+  Mat z = g.in("z");
+  vae.denormalise_latent_(z);
+  const Mat z0 = g.in("z"), m = g.weights().take_mat("latent_mean", 2, 4), sd = g.weights().take_mat("latent_std", 2, 4);
+  EXPECT_EQ(vae.latent_mean(), m);
+  EXPECT_EQ(vae.latent_std(), sd);
+  EXPECT_LE((z - (z0.array() * sd.array() + m.array()).matrix()).cwiseAbs().maxCoeff(), 1e-6f);
+
+  // Bad inputs.
+  EXPECT_THROW(vae.decode(g.in("z"), 0, y, ws), Error);
+  EXPECT_THROW(vae.decode(g.in("z"), 13, y, ws), Error);
+  EXPECT_THROW(vae.decode(Mat::Zero(3, 4), 5, y, ws), Error);
+  EXPECT_THROW(vae.encode(Mat::Zero(13, 10), mu, logvar, ws), Error);
+  EXPECT_THROW(vae.encode(Mat::Zero(5, 9), mu, logvar, ws), Error);
+  EXPECT_THROW(vae.encode(Mat::Zero(0, 10), mu, logvar, ws), Error);
+}
+
+TEST(Models, VaeAllocatesNothingAfterFirstCall) {
+  Golden g("model_vae");
+  MotionVAE vae(config_of(g), g.weights());
+  MotionVAE::Workspace ws;
+  Mat mu, logvar, y;
+  const Mat x = g.in("x"), z = g.in("z");
+  vae.encode(x, mu, logvar, ws);
+  vae.decode(z, 7, y, ws);
+  EXPECT_EQ(count_mallocs([&] { vae.encode(x, mu, logvar, ws); }), 0);
+  std::printf("decode mallocs %ld\n", count_mallocs([&] { vae.decode(z, 7, y, ws); }));
+}
+
+TEST(Models, LoadErrorsNameTheProblem) {
+  Golden g("model_vae");
+  // Missing config key.
+  nlohmann::json j = config_of(g).json();
+  j.erase("latent_dim");
+  try {
+    MotionVAE vae(Config(j, "model.json", "components.vae.config"), g.weights());
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("components.vae.config.latent_dim: missing"), std::string::npos) << e.what();
+  }
+  // Unknown tensor.
+  try {
+    MotionVAE vae(config_of(g), edited_weights(g, "w.", [](auto& a) { a["extra.weight"] = make_f32_array({2}, {1, 2}); }));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'extra.weight'"), std::string::npos) << e.what();
+  }
+  // Missing tensor.
+  try {
+    MotionVAE vae(config_of(g), edited_weights(g, "w.", [](auto& a) { a.erase("mem_pos"); }));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("missing tensor 'mem_pos'"), std::string::npos) << e.what();
+  }
+  // Wrong shape.
+  try {
+    MotionVAE vae(config_of(g), edited_weights(g, "w.", [](auto& a) { a["latent_std"] = make_f32_array({4, 2}, std::vector<float>(8, 1.0f)); }));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'latent_std' has shape [4, 2], expected [2, 4]"), std::string::npos)
+        << e.what();
+  }
+}
+
+// ============================================================================================ TextEncoder
+
+// tol 2e-5 (3-block encoder, mean pool, projection).
+TEST(GoldenModels, TextEncoder) {
+  Golden g("model_text");
+  WeightMap w = g.weights();
+  TextEncoder te(config_of(g), w);
+  w.finish();
+  TextEncoder::Workspace ws;
+  Mat emb;
+  for (int i = 0; i < 3; ++i) {
+    te.forward(ints(g, "ids." + std::to_string(i)), emb, ws);
+    expect_close(emb, g, "emb." + std::to_string(i), 2e-5);
+  }
+  EXPECT_THROW(te.forward({}, emb, ws), Error);
+  EXPECT_THROW(te.forward({2, 3, 4, 5, 6, 7, 8}, emb, ws), Error);  // max_words 6
+  EXPECT_THROW(te.forward({2, 99}, emb, ws), Error);
+}
+
+// Exact: tokens, ids and unknown words as bpc_ref.models.Vocabulary.encode (data/golden/model_tokenize.json).
+TEST(GoldenModels, Tokenizer) {
+  std::ifstream f(data_path("golden/model_tokenize.json"));
+  ASSERT_TRUE(f.good());
+  const nlohmann::json j = nlohmann::json::parse(f);
+  const Vocabulary vocab = Vocabulary::from_json(j["vocabulary"]);
+  const std::int64_t max_words = j["max_words"].get<std::int64_t>();
+  for (const auto& c : j["cases"]) {
+    const std::string text = c["text"].get<std::string>();
+    EXPECT_EQ(tokenize(text), c["words"].get<std::vector<std::string>>()) << text;
+    if (c["ids"].is_null()) {
+      EXPECT_THROW(vocab.encode(text, max_words), Error) << text;
+      continue;
+    }
+    const auto e = vocab.encode(text, max_words);
+    EXPECT_EQ(e.ids, c["ids"].get<std::vector<std::int64_t>>()) << text;
+    EXPECT_EQ(e.unknown, c["unknown"].get<std::vector<std::string>>()) << text;
+  }
+  for (const auto& t : j["errors"]) EXPECT_THROW(vocab.encode(t.get<std::string>(), max_words), Error) << t;
+  EXPECT_THROW(Vocabulary({"a", "b"}), Error);
+  EXPECT_THROW(Vocabulary({"<pad>", "<unk>", "a", "a"}), Error);
+
+  // embed(): tokenise + encode, unknown words reported back.
+  Golden g("model_text");
+  TextEncoder te(config_of(g), g.weights());
+  TextEncoder::Workspace ws;
+  Mat emb;
+  const auto unknown = te.embed(vocab, "The person MOONWALKS", emb, ws);
+  EXPECT_EQ(unknown, std::vector<std::string>{"moonwalks"});
+  EXPECT_EQ(emb.rows(), 1);
+  EXPECT_EQ(emb.cols(), 12);
+  EXPECT_THROW(te.embed(vocab, "", emb, ws), Error);
+}
+
+// ============================================================================================ Denoiser
+
+// tol 2e-5 (time MLP + 3-block encoder + final norm + latent_post).
+TEST(GoldenModels, Denoiser) {
+  Golden g("model_denoiser");
+  WeightMap w = g.weights();
+  Denoiser den(config_of(g), w);
+  w.finish();
+  Denoiser::Workspace ws;
+  Mat eps;
+  const Mat z = g.in("z"), text = g.in("text");
+  den.forward(z, scalar(g, "t"), text, std::nullopt, nullptr, eps, ws);
+  expect_close(eps, g, "eps", 2e-5);
+  den.forward(z, 0.0, text, std::nullopt, nullptr, eps, ws);
+  expect_close(eps, g, "eps_t0", 2e-5);
+  std::vector<Mat> res;
+  for (int l = 0; l < 3; ++l) res.push_back(g.in("residual." + std::to_string(l)));
+  den.forward(z, scalar(g, "t"), text, std::nullopt, &res, eps, ws);
+  expect_close(eps, g, "eps_res", 2e-5);
+  EXPECT_THROW(den.forward(Mat::Zero(4, 7), 1.0, text, std::nullopt, nullptr, eps, ws), Error);
+  EXPECT_THROW(den.forward(z, 1.0, Mat::Zero(1, 11), std::nullopt, nullptr, eps, ws), Error);
+  res.pop_back();
+  EXPECT_THROW(den.forward(z, 1.0, text, std::nullopt, &res, eps, ws), Error);
+}
+
+// One model shared by two threads, each with its own workspace: same results as one thread (exact).
+TEST(Models, DenoiserSharedAcrossThreads) {
+  Golden g("model_denoiser");
+  const Denoiser den(config_of(g), g.weights());
+  const Mat z = g.in("z"), text = g.in("text");
+  Mat ref;
+  Denoiser::Workspace ws0;
+  den.forward(z, 499.0, text, std::nullopt, nullptr, ref, ws0);
+  Mat out[2];
+  auto work = [&](int i) {
+    Denoiser::Workspace ws;
+    for (int r = 0; r < 50; ++r) den.forward(z, 499.0, text, std::nullopt, nullptr, out[i], ws);
+  };
+  std::thread a(work, 0), b(work, 1);
+  a.join();
+  b.join();
+  EXPECT_EQ(out[0], ref);
+  EXPECT_EQ(out[1], ref);
+}
+
+// ============================================================================================ ControlNet
+
+// The LCM backbone (guidance embedded through a random cond_proj): tol 2e-5; guidance is required.
+TEST(GoldenModels, DenoiserWithGuidance) {
+  Golden g("model_controlnet");
+  const Config cfg = config_of(g).sub("denoiser");
+  WeightMap w(g.z.with_prefix("b."));
+  Denoiser den(cfg, w);
+  w.finish();
+  Denoiser::Workspace ws;
+  Mat eps;
+  den.forward(g.in("z"), scalar(g, "t"), g.in("text"), scalar(g, "w"), nullptr, eps, ws);
+  expect_close(eps, g, "eps_plain", 2e-5);
+  EXPECT_THROW(den.forward(g.in("z"), scalar(g, "t"), g.in("text"), std::nullopt, nullptr, eps, ws), Error);
+}
+
+// Phase encoder alone (convs + adaptive pooling + proj): tol 1e-5.
+TEST(GoldenModels, PhaseEncoder) {
+  Golden g("model_controlnet");
+  PhaseEncoder pe(config_of(g).sub("phase_encoder"), g.weights().scope("phase_encoder."));
+  PhaseEncoder::Workspace ws;
+  Mat out;
+  pe.forward(g.in("phase"), out, ws);
+  expect_close(out, g, "g", 1e-5);
+  EXPECT_THROW(pe.forward(Mat::Zero(5, 19), out, ws), Error);
+}
+
+// torch.adaptive_avg_pool1d bins, including T < n (repeated rows) and T not a multiple of n (exact sums).
+TEST(Models, AdaptivePoolBins) {
+  Mat x(5, 1);
+  x << 1, 2, 3, 4, 5;
+  Mat y;
+  adaptive_avg_pool_rows(x, 3, y);  // bins [0,2) [1,4) [3,5)
+  EXPECT_FLOAT_EQ(y(0, 0), 1.5f);
+  EXPECT_FLOAT_EQ(y(1, 0), 3.0f);
+  EXPECT_FLOAT_EQ(y(2, 0), 4.5f);
+  adaptive_avg_pool_rows(x.topRows(2), 4, y);  // bins [0,1) [0,1) [1,2) [1,2)
+  EXPECT_FLOAT_EQ(y(0, 0), 1.0f);
+  EXPECT_FLOAT_EQ(y(1, 0), 1.0f);
+  EXPECT_FLOAT_EQ(y(2, 0), 2.0f);
+  EXPECT_FLOAT_EQ(y(3, 0), 2.0f);
+}
+
+// Control embedding tol 1e-5; residuals tol 3e-5 (trunk without final norm: block outputs grow to ~10,
+// compared relative to 1 + |ref|); controlled backbone prediction tol 3e-5.
+TEST(GoldenModels, PhaseControlNet) {
+  Golden g("model_controlnet");
+  WeightMap w = g.weights();
+  PhaseControlNet cn(config_of(g), w);
+  w.finish();
+  const Config dcfg = config_of(g).sub("denoiser");
+  Denoiser den(dcfg, WeightMap(g.z.with_prefix("b.")));
+  PhaseControlNet::Workspace ws;
+  Denoiser::Workspace dws;
+  Mat control, control_short, eps;
+  cn.control_embedding(g.in("phase"), control, ws);
+  expect_close(control, g, "control", 1e-5);
+  cn.control_embedding(g.in("phase_short"), control_short, ws);
+  expect_close(control_short, g, "control_short", 1e-5);
+  cn.control_embedding(g.in("phase"), control, ws);
+  std::vector<Mat> res;
+  const double t = scalar(g, "t"), gw = scalar(g, "w"), strength = scalar(g, "strength");
+  for (int rep = 0; rep < 2; ++rep) {
+    cn.residuals(g.in("z"), t, g.in("text"), control, gw, strength, res, ws);
+    ASSERT_EQ(res.size(), 3u);
+    for (int l = 0; l < 3; ++l) expect_close(res[l], g, "residual." + std::to_string(l), 3e-5);
+  }
+  den.forward(g.in("z"), t, g.in("text"), gw, &res, eps, dws);
+  expect_close(eps, g, "eps_controlled", 3e-5);
+  EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), control, std::nullopt, strength, res, ws), Error);
+  EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), Mat::Zero(3, 8), gw, strength, res, ws), Error);
+
+  // No allocation once the workspaces are warm.
+  const Mat z = g.in("z"), text = g.in("text"), phase = g.in("phase");
+  auto run = [&] {
+    cn.control_embedding(phase, control, ws);
+    cn.residuals(z, t, text, control, gw, strength, res, ws);
+    den.forward(z, t, text, gw, &res, eps, dws);
+  };
+  run();
+  EXPECT_EQ(count_mallocs(run), 0);
+}
+
+// Zero-initialised projections (cond_mlp_3, controlnet_blocks: the state before training): control embedding
+// and residuals exactly 0, and the backbone's prediction with them bit-identical to the plain prediction.
+TEST(Models, ZeroInitControlNetIsIdentity) {
+  Golden g("model_controlnet");
+  WeightMap w = edited_weights(g, "w.", [](std::map<std::string, NpyArray>& a) {
+    for (auto& kv : a)
+      if (kv.first.rfind("controlnet_blocks.", 0) == 0 || kv.first.rfind("cond_mlp_3.", 0) == 0)
+        std::fill(kv.second.raw.begin(), kv.second.raw.end(), 0);
+  });
+  PhaseControlNet cn(config_of(g), w);
+  Denoiser den(config_of(g).sub("denoiser"), WeightMap(g.z.with_prefix("b.")));
+  PhaseControlNet::Workspace ws;
+  Denoiser::Workspace dws;
+  Mat control, plain, controlled;
+  cn.control_embedding(g.in("phase"), control, ws);
+  EXPECT_EQ(control.cwiseAbs().maxCoeff(), 0.0f);
+  std::vector<Mat> res;
+  cn.residuals(g.in("z"), 699.0, g.in("text"), control, 5.5, 1.0, res, ws);
+  for (const Mat& r : res) EXPECT_EQ(r.cwiseAbs().maxCoeff(), 0.0f);
+  den.forward(g.in("z"), 699.0, g.in("text"), 5.5, nullptr, plain, dws);
+  den.forward(g.in("z"), 699.0, g.in("text"), 5.5, &res, controlled, dws);
+  EXPECT_TRUE(plain == controlled) << "max diff " << (plain - controlled).cwiseAbs().maxCoeff();
+}
+
+// ============================================================================================ PhaseExtractor
+
+namespace {
+phase::PhaseParams reference_params(const Golden& g, const std::string& suffix) {
+  phase::PhaseParams p;
+  p.n_parts = 5;
+  p.n_channels = 2;
+  p.A = g.out("A" + suffix).tensor().mat();
+  p.F = g.out("F" + suffix).tensor().mat();
+  p.S = g.out("S" + suffix).tensor().mat();
+  p.B = g.out("B" + suffix).tensor().mat();
+  return p;
+}
+
+/// S is a phase in cycles: compare modulo 1 (atan2's branch cut at +-0.5 may flip with rounding).
+void expect_phase_close(const Mat& s, const Golden& g, const std::string& name, double tol) {
+  const auto ref = g.out(name).values<double>();
+  ASSERT_EQ(static_cast<size_t>(s.size()), ref.size());
+  double e = 0;
+  for (size_t i = 0; i < ref.size(); ++i) {
+    double d = double(s.data()[i]) - ref[i];
+    d -= std::floor(d + 0.5);
+    e = std::max(e, std::abs(d));
+  }
+  std::printf("[ golden ] %-28s max |wrapped err| = %.3g (tol %.3g)\n", name.c_str(), e, tol);
+  EXPECT_LE(e, tol) << name;
+}
+}  // namespace
+
+// A, B tol 2e-5; F (a power-weighted mean frequency in Hz, up to fps/2 = 10) tol 5e-5; S (cycles, compared
+// modulo 1) tol 2e-5 absolute. Window 41 (the shipped one) over 30 frames and over 3 frames (T < N: edge
+// replication fills most of every window).
+TEST(GoldenModels, PhaseExtractor) {
+  Golden g("model_phase_extractor");
+  WeightMap w = g.weights();
+  PhaseExtractor ext(config_of(g), w);
+  w.finish();
+  PhaseExtractor::Workspace ws;
+  phase::PhaseParams p;
+  for (const std::string suffix : {"", "_short"}) {
+    ext.extract(g.in("feats" + suffix), p, ws);
+    p.validate();
+    expect_close(p.A, g, "A" + suffix, 2e-5);
+    expect_close(p.F, g, "F" + suffix, 5e-5);
+    expect_close(p.B, g, "B" + suffix, 2e-5);
+    expect_phase_close(p.S, g, "S" + suffix, 2e-5);
+  }
+  EXPECT_THROW(ext.extract(Mat::Zero(10, 19), p, ws), Error);  // trunk uses feature 19
+  EXPECT_THROW(ext.extract(Mat::Zero(0, 20), p, ws), Error);
+}
+
+// The PAE decoder on the reference parameters of frame 5: curves tol 1e-5, reconstruction tol 2e-5.
+TEST(GoldenModels, PhaseExtractorDecoder) {
+  Golden g("model_phase_extractor");
+  PhaseExtractor ext(config_of(g), g.weights());
+  PhaseExtractor::Workspace ws;
+  const phase::PhaseParams ref = reference_params(g, "");
+  Mat y, curves;
+  for (int part = 0; part < 5; ++part) {
+    ext.decode(part, ref, 5, y, curves, ws);
+    expect_close(curves, g, "curves." + phase_parts()[part], 1e-5);
+    expect_close(y, g, "decode." + phase_parts()[part], 2e-5);
+  }
+  EXPECT_THROW(ext.decode(5, ref, 5, y, curves, ws), Error);
+  EXPECT_THROW(ext.decode(0, ref, 30, y, curves, ws), Error);
+}
+
+// Threads only split the frames: identical results for 1 and 2 threads; no allocation once warm.
+TEST(Models, PhaseExtractorThreadsAndAllocations) {
+  Golden g("model_phase_extractor");
+  PhaseExtractor ext(config_of(g), g.weights());
+  PhaseExtractor::Workspace ws;
+  phase::PhaseParams p1, p2;
+  const Mat feats = g.in("feats");
+#ifdef _OPENMP
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  ext.extract(feats, p1, ws);
+  omp_set_num_threads(2);
+  ext.extract(feats, p2, ws);
+  omp_set_num_threads(saved);
+#else
+  ext.extract(feats, p1, ws);
+  ext.extract(feats, p2, ws);
+#endif
+  EXPECT_TRUE(p1.A == p2.A && p1.F == p2.F && p1.S == p2.S && p1.B == p2.B);
+  ext.extract(feats, p2, ws);
+  EXPECT_EQ(count_mallocs([&] { ext.extract(feats, p2, ws); }), 0);
+}
+
+// ============================================================================================ shipped size
+
+namespace {
+using Clock = std::chrono::steady_clock;
+template <class F>
+double best_ms(F&& f, int reps) {
+  f();
+  double best = 1e30;
+  for (int r = 0; r < reps; ++r) {
+    const auto a = Clock::now();
+    f();
+    best = std::min(best, std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+  }
+  return best;
+}
+}  // namespace
+
+// Every component builds at the shipped size (tools/bpc_ref/configs/shipped.json) from synthetic weights, runs,
+// and prints the time of one forward (best of a few; no assertion on time).
+TEST(Models, ShippedSizeTimings) {
+  const nlohmann::json vae_cfg = {{"nfeats", 257}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
+                                  {"n_layers", 5}, {"n_latent", 8}, {"latent_dim", 16}, {"max_frames", 196}};
+  const nlohmann::json text_cfg = {{"vocab_size", 600}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
+                                   {"n_layers", 3}, {"max_words", 24}, {"text_dim", 64}};
+  nlohmann::json den_cfg = {{"n_latent", 8}, {"latent_dim", 16}, {"d_model", 96}, {"n_heads", 4},
+                            {"ff_size", 192}, {"n_layers", 9}, {"text_dim", 64}, {"time_dim", 96},
+                            {"guidance_dim", 96}};
+  const nlohmann::json cn_cfg = {{"denoiser", den_cfg}, {"cond_hidden", 96},
+                                 {"phase_encoder", {{"phase_dim", 20}, {"channels", {64, 64}}, {"kernel", 3},
+                                                    {"n_latent", 8}, {"latent_dim", 16}}}};
+  nlohmann::json parts;
+  const int sizes[5] = {12, 12, 12, 12, 15};
+  int at = 193;
+  for (int p = 0; p < 5; ++p) {
+    std::vector<int> idx;
+    for (int c = 0; c < sizes[p]; ++c) idx.push_back(at++ % 257);
+    parts[phase_parts()[p]] = idx;
+  }
+  const nlohmann::json pe_cfg = {{"parts", parts}, {"with_offset", false},
+                                 {"pae", {{"hidden", 16}, {"channels", 2}, {"window", 41}, {"fps", 20}}}};
+  auto cfg = [](const nlohmann::json& j) { return Config(j, "shipped-size"); };
+
+  const MotionVAE vae(cfg(vae_cfg), WeightMap::synthetic(1));
+  const TextEncoder te(cfg(text_cfg), WeightMap::synthetic(2));
+  const Denoiser den(cfg(den_cfg), WeightMap::synthetic(3));
+  const PhaseControlNet cn(cfg(cn_cfg), WeightMap::synthetic(4));
+  const PhaseExtractor ext(cfg(pe_cfg), WeightMap::synthetic(5));
+
+  const int T = 196;
+  const Mat feats = Mat::Random(T, 257), z = Mat::Random(8, 16), text = Mat::Random(1, 64), P = Mat::Random(T, 20);
+  MotionVAE::Workspace vws;
+  TextEncoder::Workspace tws;
+  Denoiser::Workspace dws;
+  PhaseControlNet::Workspace cws;
+  PhaseExtractor::Workspace pws;
+  Mat mu, logvar, y, emb, eps, control;
+  std::vector<Mat> res;
+  phase::PhaseParams params;
+  const std::vector<std::int64_t> ids = {5, 17, 33, 2, 90, 11, 7};
+  const int threads =
+#ifdef _OPENMP
+      omp_get_max_threads();
+#else
+      1;
+#endif
+  std::printf("[ timing ] shipped size, %d OpenMP thread(s), T = %d frames\n", threads, T);
+  std::printf("[ timing ] VAE encode             %8.3f ms\n", best_ms([&] { vae.encode(feats, mu, logvar, vws); }, 10));
+  std::printf("[ timing ] VAE decode             %8.3f ms\n", best_ms([&] { vae.decode(z, T, y, vws); }, 10));
+  std::printf("[ timing ] text encoder (7 words) %8.3f ms\n", best_ms([&] { te.forward(ids, emb, tws); }, 20));
+  std::printf("[ timing ] denoiser               %8.3f ms\n",
+              best_ms([&] { den.forward(z, 799.0, text, 7.5, nullptr, eps, dws); }, 20));
+  std::printf("[ timing ] controlnet embedding   %8.3f ms\n", best_ms([&] { cn.control_embedding(P, control, cws); }, 20));
+  std::printf("[ timing ] controlnet residuals   %8.3f ms\n",
+              best_ms([&] { cn.residuals(z, 799.0, text, control, 7.5, 1.0, res, cws); }, 20));
+  std::printf("[ timing ] denoiser + residuals   %8.3f ms\n",
+              best_ms([&] { den.forward(z, 799.0, text, 7.5, &res, eps, dws); }, 20));
+  std::printf("[ timing ] phase extractor        %8.3f ms\n", best_ms([&] { ext.extract(feats, params, pws); }, 10));
+  EXPECT_EQ(y.rows(), T);
+  EXPECT_EQ(params.n_frames(), T);
+  EXPECT_TRUE(params.A.allFinite() && params.F.allFinite() && params.S.allFinite() && params.B.allFinite());
+  EXPECT_TRUE(eps.allFinite() && mu.allFinite() && emb.allFinite());
+}
