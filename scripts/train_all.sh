@@ -15,7 +15,7 @@ stage() { $py -m bpc_ref.train "$1" --run "$run" --threads 1 >> "$run/$1.out" 2>
 # Run stages side by side; fail if any of them fails.
 par() { local pids=() p; for s in "$@"; do stage "$s" & pids+=($!); done; for p in "${pids[@]}"; do wait "$p"; done; }
 [ -f cache/motion/meta.json ] || $py -m bpc_ref.dataset build --src "$src" --out cache/motion
-par vae pae
+par vae pae text
 stage denoiser
 par lcm flow
 par control-lcm control-flow

@@ -1,7 +1,8 @@
 // Model components (include/bpc/model) against tools/bpc_ref/golden_models.py: tiny random models (every
 // parameter random, the ControlNet's zero-initialised projections included), float64 references.
-// Tolerances are per element |got - ref| <= tol * (1 + |ref|), stated next to each check; float32 rounding
-// through 3-block post-norm stacks stays near 1e-6, so the tolerances leave a margin of about 10x.
+// Tolerances are per element |got - ref| <= tol * (1 + |ref|), stated next to each test. Every check uses
+// tol 1e-5: the measured float32-vs-float64 errors (printed by each check) are 4e-8 .. 2e-6, so the margin is
+// 5x or more everywhere (the PAE decoder's curves, at 1.9e-6, are the closest).
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -28,19 +29,21 @@ using bpc::test::expect_close;
 using bpc::test::Golden;
 
 // ---- allocation counting (glibc): every heap allocation, Eigen's included, goes through malloc ----------
-extern "C" void* __libc_malloc(size_t);
 namespace {
 std::atomic<bool> g_counting{false};
 std::atomic<long> g_mallocs{0};
 }  // namespace
-extern "C" void* malloc(size_t n) {
+#if defined(__GLIBC__)
+extern "C" void* __libc_malloc(size_t);
+extern "C" void* malloc(size_t n) noexcept {
   if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
   return __libc_malloc(n);
 }
+#endif
 
 namespace {
 
-/// Heap allocations made by f().
+/// Heap allocations made by f() (always 0 where malloc cannot be interposed, i.e. without glibc).
 template <class F>
 long count_mallocs(F&& f) {
   g_mallocs = 0;
@@ -74,7 +77,7 @@ WeightMap edited_weights(const Golden& g, const std::string& prefix,
 
 // ============================================================================================ MotionVAE
 
-// Encoder: tol 2e-5 (3-block encoder + final norm + projection). Decoder: tol 2e-5.
+// Encoder (3-block encoder + final norm + projection) and decoder (3 decoder blocks + final layer): tol 1e-5.
 TEST(GoldenModels, MotionVAE) {
   Golden g("model_vae");
   WeightMap w = g.weights();
@@ -84,17 +87,17 @@ TEST(GoldenModels, MotionVAE) {
   Mat mu, logvar, y;
   for (int rep = 0; rep < 2; ++rep) {  // the second run reuses the workspace
     vae.encode(g.in("x"), mu, logvar, ws);
-    expect_close(mu, g, "mu", 2e-5);
-    expect_close(logvar, g, "logvar", 2e-5);
+    expect_close(mu, g, "mu", 1e-5);
+    expect_close(logvar, g, "logvar", 1e-5);
     vae.decode(g.in("z"), 7, y, ws);
-    expect_close(y, g, "decoded", 2e-5);
+    expect_close(y, g, "decoded", 1e-5);
   }
   vae.encode(g.in("x_max"), mu, logvar, ws);
-  expect_close(mu, g, "mu_max", 2e-5);
+  expect_close(mu, g, "mu_max", 1e-5);
   vae.decode(g.in("z"), 12, y, ws);
-  expect_close(y, g, "decoded_max", 2e-5);
+  expect_close(y, g, "decoded_max", 1e-5);
   vae.decode(g.in("z"), 1, y, ws);
-  expect_close(y, g, "decoded_1", 2e-5);
+  expect_close(y, g, "decoded_1", 1e-5);
 
   // Latent statistics and the un-normalisation z * std + mean.
   Mat z = g.in("z");
@@ -119,10 +122,12 @@ TEST(Models, VaeAllocatesNothingAfterFirstCall) {
   MotionVAE::Workspace ws;
   Mat mu, logvar, y;
   const Mat x = g.in("x"), z = g.in("z");
-  vae.encode(x, mu, logvar, ws);
-  vae.decode(z, 7, y, ws);
-  EXPECT_EQ(count_mallocs([&] { vae.encode(x, mu, logvar, ws); }), 0);
-  std::printf("decode mallocs %ld\n", count_mallocs([&] { vae.decode(z, 7, y, ws); }));
+  auto run = [&] {
+    vae.encode(x, mu, logvar, ws);
+    vae.decode(z, 7, y, ws);
+  };
+  run();
+  EXPECT_EQ(count_mallocs(run), 0);
 }
 
 TEST(Models, LoadErrorsNameTheProblem) {
@@ -162,7 +167,7 @@ TEST(Models, LoadErrorsNameTheProblem) {
 
 // ============================================================================================ TextEncoder
 
-// tol 2e-5 (3-block encoder, mean pool, projection).
+// tol 1e-5 (3-block encoder, mean pool, projection).
 TEST(GoldenModels, TextEncoder) {
   Golden g("model_text");
   WeightMap w = g.weights();
@@ -172,7 +177,7 @@ TEST(GoldenModels, TextEncoder) {
   Mat emb;
   for (int i = 0; i < 3; ++i) {
     te.forward(ints(g, "ids." + std::to_string(i)), emb, ws);
-    expect_close(emb, g, "emb." + std::to_string(i), 2e-5);
+    expect_close(emb, g, "emb." + std::to_string(i), 1e-5);
   }
   EXPECT_THROW(te.forward({}, emb, ws), Error);
   EXPECT_THROW(te.forward({2, 3, 4, 5, 6, 7, 8}, emb, ws), Error);  // max_words 6
@@ -215,7 +220,7 @@ TEST(GoldenModels, Tokenizer) {
 
 // ============================================================================================ Denoiser
 
-// tol 2e-5 (time MLP + 3-block encoder + final norm + latent_post).
+// tol 1e-5 (time MLP + 3-block encoder + final norm + latent_post).
 TEST(GoldenModels, Denoiser) {
   Golden g("model_denoiser");
   WeightMap w = g.weights();
@@ -225,13 +230,13 @@ TEST(GoldenModels, Denoiser) {
   Mat eps;
   const Mat z = g.in("z"), text = g.in("text");
   den.forward(z, scalar(g, "t"), text, std::nullopt, nullptr, eps, ws);
-  expect_close(eps, g, "eps", 2e-5);
+  expect_close(eps, g, "eps", 1e-5);
   den.forward(z, 0.0, text, std::nullopt, nullptr, eps, ws);
-  expect_close(eps, g, "eps_t0", 2e-5);
+  expect_close(eps, g, "eps_t0", 1e-5);
   std::vector<Mat> res;
   for (int l = 0; l < 3; ++l) res.push_back(g.in("residual." + std::to_string(l)));
   den.forward(z, scalar(g, "t"), text, std::nullopt, &res, eps, ws);
-  expect_close(eps, g, "eps_res", 2e-5);
+  expect_close(eps, g, "eps_res", 1e-5);
   EXPECT_THROW(den.forward(Mat::Zero(4, 7), 1.0, text, std::nullopt, nullptr, eps, ws), Error);
   EXPECT_THROW(den.forward(z, 1.0, Mat::Zero(1, 11), std::nullopt, nullptr, eps, ws), Error);
   res.pop_back();
@@ -260,7 +265,7 @@ TEST(Models, DenoiserSharedAcrossThreads) {
 
 // ============================================================================================ ControlNet
 
-// The LCM backbone (guidance embedded through a random cond_proj): tol 2e-5; guidance is required.
+// The LCM backbone (guidance embedded through a random cond_proj): tol 1e-5; guidance is required.
 TEST(GoldenModels, DenoiserWithGuidance) {
   Golden g("model_controlnet");
   const Config cfg = config_of(g).sub("denoiser");
@@ -270,7 +275,7 @@ TEST(GoldenModels, DenoiserWithGuidance) {
   Denoiser::Workspace ws;
   Mat eps;
   den.forward(g.in("z"), scalar(g, "t"), g.in("text"), scalar(g, "w"), nullptr, eps, ws);
-  expect_close(eps, g, "eps_plain", 2e-5);
+  expect_close(eps, g, "eps_plain", 1e-5);
   EXPECT_THROW(den.forward(g.in("z"), scalar(g, "t"), g.in("text"), std::nullopt, nullptr, eps, ws), Error);
 }
 
@@ -301,8 +306,7 @@ TEST(Models, AdaptivePoolBins) {
   EXPECT_FLOAT_EQ(y(3, 0), 2.0f);
 }
 
-// Control embedding tol 1e-5; residuals tol 3e-5 (trunk without final norm: block outputs grow to ~10,
-// compared relative to 1 + |ref|); controlled backbone prediction tol 3e-5.
+// Control embedding, residuals (strength 0.75) and the controlled backbone prediction: tol 1e-5.
 TEST(GoldenModels, PhaseControlNet) {
   Golden g("model_controlnet");
   WeightMap w = g.weights();
@@ -323,10 +327,10 @@ TEST(GoldenModels, PhaseControlNet) {
   for (int rep = 0; rep < 2; ++rep) {
     cn.residuals(g.in("z"), t, g.in("text"), control, gw, strength, res, ws);
     ASSERT_EQ(res.size(), 3u);
-    for (int l = 0; l < 3; ++l) expect_close(res[l], g, "residual." + std::to_string(l), 3e-5);
+    for (int l = 0; l < 3; ++l) expect_close(res[l], g, "residual." + std::to_string(l), 1e-5);
   }
   den.forward(g.in("z"), t, g.in("text"), gw, &res, eps, dws);
-  expect_close(eps, g, "eps_controlled", 3e-5);
+  expect_close(eps, g, "eps_controlled", 1e-5);
   EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), control, std::nullopt, strength, res, ws), Error);
   EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), Mat::Zero(3, 8), gw, strength, res, ws), Error);
 
@@ -394,8 +398,8 @@ void expect_phase_close(const Mat& s, const Golden& g, const std::string& name, 
 }
 }  // namespace
 
-// A, B tol 2e-5; F (a power-weighted mean frequency in Hz, up to fps/2 = 10) tol 5e-5; S (cycles, compared
-// modulo 1) tol 2e-5 absolute. Window 41 (the shipped one) over 30 frames and over 3 frames (T < N: edge
+// A, B, F (a power-weighted mean frequency in Hz, up to fps/2 = 10): tol 1e-5; S (cycles, compared modulo 1):
+// tol 1e-5 absolute. Window 41 (the shipped one) over 30 frames and over 3 frames (T < N: edge
 // replication fills most of every window).
 TEST(GoldenModels, PhaseExtractor) {
   Golden g("model_phase_extractor");
@@ -407,16 +411,16 @@ TEST(GoldenModels, PhaseExtractor) {
   for (const std::string suffix : {"", "_short"}) {
     ext.extract(g.in("feats" + suffix), p, ws);
     p.validate();
-    expect_close(p.A, g, "A" + suffix, 2e-5);
-    expect_close(p.F, g, "F" + suffix, 5e-5);
-    expect_close(p.B, g, "B" + suffix, 2e-5);
-    expect_phase_close(p.S, g, "S" + suffix, 2e-5);
+    expect_close(p.A, g, "A" + suffix, 1e-5);
+    expect_close(p.F, g, "F" + suffix, 1e-5);
+    expect_close(p.B, g, "B" + suffix, 1e-5);
+    expect_phase_close(p.S, g, "S" + suffix, 1e-5);
   }
   EXPECT_THROW(ext.extract(Mat::Zero(10, 19), p, ws), Error);  // trunk uses feature 19
   EXPECT_THROW(ext.extract(Mat::Zero(0, 20), p, ws), Error);
 }
 
-// The PAE decoder on the reference parameters of frame 5: curves tol 1e-5, reconstruction tol 2e-5.
+// The PAE decoder on the reference parameters of frame 5: curves and reconstruction tol 1e-5.
 TEST(GoldenModels, PhaseExtractorDecoder) {
   Golden g("model_phase_extractor");
   PhaseExtractor ext(config_of(g), g.weights());
@@ -426,7 +430,7 @@ TEST(GoldenModels, PhaseExtractorDecoder) {
   for (int part = 0; part < 5; ++part) {
     ext.decode(part, ref, 5, y, curves, ws);
     expect_close(curves, g, "curves." + phase_parts()[part], 1e-5);
-    expect_close(y, g, "decode." + phase_parts()[part], 2e-5);
+    expect_close(y, g, "decode." + phase_parts()[part], 1e-5);
   }
   EXPECT_THROW(ext.decode(5, ref, 5, y, curves, ws), Error);
   EXPECT_THROW(ext.decode(0, ref, 30, y, curves, ws), Error);
@@ -462,6 +466,8 @@ using Clock = std::chrono::steady_clock;
 template <class F>
 double best_ms(F&& f, int reps) {
   f();
+  const long allocs = count_mallocs(f);
+  if (allocs) std::printf("[ timing ] (%ld heap allocations in a warm call)\n", allocs);
   double best = 1e30;
   for (int r = 0; r < reps; ++r) {
     const auto a = Clock::now();

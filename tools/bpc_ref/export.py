@@ -40,9 +40,10 @@ def component_states(args, cfg):
     vstate["latent_mean"] = vae_ck["latent_mean"]
     vstate["latent_std"] = vae_ck["latent_std"]
     out["vae"] = (vstate, cfg["vae"])
+    text_ck = T.load_final(args, "text")
+    vocab = text_ck["vocab"]
+    out["text_encoder"] = (text_ck["modules"]["text"], dict(cfg["text_encoder"], vocab_size=len(vocab)))
     den_ck = T.load_final(args, "denoiser")
-    vocab = den_ck["vocab"]
-    out["text_encoder"] = (den_ck["modules"]["text"], dict(cfg["text_encoder"], vocab_size=len(vocab)))
     out["denoiser_ddpm"] = (den_ck["modules"]["denoiser"], T.denoiser_cfg(cfg))
     optional = [("lcm", "denoiser_lcm", lambda ck: ck["modules"]["ema"], T.denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"])),
                 ("flow", "denoiser_flow", lambda ck: ck["modules"]["flow"], T.denoiser_cfg(cfg)),

@@ -3,7 +3,7 @@
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.train STAGE [--config tools/bpc_ref/configs/shipped.json]
         [--cache cache/motion] [--run runs/shipped] [--threads 1] [--max-minutes M]
 
-Stages, in dependency order: vae, pae (independent of vae), denoiser (DDPM + text encoder), lcm (distilled
+Stages, in dependency order: vae, pae and text (independent of each other), denoiser (DDPM), lcm (distilled
 from denoiser), flow, control-lcm, control-flow. Each stage writes runs/<name>/<stage>.pt (checkpoint,
 resumed when present) and appends JSON lines to runs/<name>/<stage>.log (step, losses, wall time).
 A stage that reaches --max-minutes saves and exits; running the same command again resumes it.
@@ -283,43 +283,77 @@ def drop_text(emb, p, gen=None):
     return emb * keep  # the unconditional embedding is the zero vector
 
 
+def stage_text(args, cfg):
+    """Text encoder, trained to recognise the content and the style label behind each caption (cross-entropy
+    on two linear heads over the pooled embedding), so that paraphrases of one label pair embed close
+    together. The heads are discarded; the encoder is then frozen for every backbone."""
+    tc = cfg["train"]["text"]
+    data = MotionData(args.cache, "train")
+    vocab = build_vocabulary(data)
+    contents = sorted({c["content"] for c in data.clips})
+    styles = sorted({c["style"] for c in data.clips})
+    pairs = [(cap, contents.index(c["content"]), styles.index(c["style"])) for c, caps in zip(data.clips, data.captions)
+             for cap in caps]
+    text = TextEncoder(text_cfg(cfg, vocab))
+    d = cfg["text_encoder"]["text_dim"]
+    heads = torch.nn.ModuleDict({"content": torch.nn.Linear(d, len(contents)), "style": torch.nn.Linear(d, len(styles))})
+    opt = adamw(list(text.parameters()) + list(heads.parameters()), tc["lr"])
+    st = Stage(args, "text", {"text": text, "heads": heads}, opt, tc["steps"], warmup=100)
+    st.extra.update(vocab=vocab.words, contents=contents, styles=styles)
+    rng = random.Random(21 + st.step)
+    torch.manual_seed(21 + st.step)
+    text.train()
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        batch = [pairs[rng.randrange(len(pairs))] for _ in range(tc["batch"])]
+        ids, mask = encode_texts(vocab, [b[0] for b in batch], cfg["text_encoder"]["max_words"])
+        w = int(mask.sum(1).max())
+        emb = text(ids[:, :w], mask[:, :w])
+        yc = torch.tensor([b[1] for b in batch])
+        ys = torch.tensor([b[2] for b in batch])
+        lc, ls = heads["content"](emb), heads["style"](emb)
+        loss = F.cross_entropy(lc, yc) + F.cross_entropy(ls, ys)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        st.tick({"loss": loss.item(), "acc_content": (lc.argmax(1) == yc).float().mean().item(),
+                 "acc_style": (ls.argmax(1) == ys).float().mean().item()})
+    st.save(final=st.done())
+
+
 def stage_denoiser(args, cfg):
-    """DDPM epsilon-prediction backbone, trained jointly with the text encoder."""
+    """DDPM epsilon-prediction backbone on the frozen text encoder's caption embeddings."""
     tc = cfg["train"]["denoiser"]
     data = MotionData(args.cache, "train")
     lat = LatentSet(args, data)
-    vocab = build_vocabulary(data)
-    text = TextEncoder(text_cfg(cfg, vocab))
+    text, vocab, _ = frozen_text(args, cfg)
+    embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
     den = Denoiser(denoiser_cfg(cfg))
-    opt = adamw(list(text.parameters()) + list(den.parameters()), tc["lr"])
-    st = Stage(args, "denoiser", {"text": text, "denoiser": den}, opt, tc["steps"], warmup=300)
-    st.extra["vocab"] = vocab.words
-    caps = Captions(data, vocab, cfg["text_encoder"]["max_words"])
+    opt = adamw(den.parameters(), tc["lr"])
+    st = Stage(args, "denoiser", {"denoiser": den}, opt, tc["steps"], warmup=300)
     sched = DDPMSchedule()
     rng = random.Random(99 + st.step)
     torch.manual_seed(99 + st.step)
-    text.train()
     den.train()
     while not st.done() and not st.out_of_time():
         st.set_lr()
         idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
         z0 = lat.sample(idx)
-        ids, mask = caps.batch(idx, rng)
-        emb = drop_text(text(ids, mask), tc["uncond_prob"])
+        emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
         t = torch.randint(0, 1000, (len(idx),))
         noise = torch.randn_like(z0)
         zt = sched.add_noise(z0, noise, t)
         loss = F.mse_loss(den(zt, t.float(), emb), noise)
         opt.zero_grad()
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(list(text.parameters()) + list(den.parameters()), 1.0)
+        torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
         opt.step()
         st.tick({"loss": loss.item()})
     st.save(final=st.done())
 
 
 def frozen_text(args, cfg):
-    ck = load_final(args, "denoiser")
+    ck = load_final(args, "text")
     vocab = Vocabulary([])
     vocab.words = ck["vocab"]
     vocab.index = {w: i for i, w in enumerate(vocab.words)}
@@ -349,11 +383,12 @@ def stage_lcm(args, cfg):
     data = MotionData(args.cache, "train")
     lat = LatentSet(args, data)
     text, vocab, ck = frozen_text(args, cfg)
+    den_ck = load_final(args, "denoiser")
     teacher = Denoiser(denoiser_cfg(cfg))
-    teacher.load_state_dict(ck["modules"]["denoiser"])
+    teacher.load_state_dict(den_ck["modules"]["denoiser"])
     teacher.eval()
     student = Denoiser(denoiser_cfg(cfg, lc["guidance_dim"]))
-    missing = student.load_state_dict(ck["modules"]["denoiser"], strict=False)
+    missing = student.load_state_dict(den_ck["modules"]["denoiser"], strict=False)
     assert set(missing.missing_keys) == {"cond_proj.weight"}, missing
     ema = copy.deepcopy(student)
     for p in list(teacher.parameters()) + list(ema.parameters()):
@@ -611,7 +646,7 @@ def stage_control(args, cfg, backbone_kind):
     st.save(final=st.done())
 
 
-STAGES = {"vae": stage_vae, "pae": stage_pae, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
+STAGES = {"vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
           "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
 
 

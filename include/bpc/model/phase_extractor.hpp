@@ -5,12 +5,13 @@
 // models.centred_windows) and turns each latent curve into (A, F, S, B) with the FFT parameterisation.
 //
 // How it is fast. The first convolution (kernel N = window over an N-frame window, zero padding N/2) is the
-// expensive one: C_in * hidden * N * N multiply-adds per window. Its input windows all come from one padded
-// sequence, so the per-tap products are shared: G = padded [T + N - 1, C] * W [C, N * hidden] is one GEMM
-// for all windows, and window t's output row j is the sum over the taps i that stay inside the window of
-// G[t + j + i - N/2, tap i] (additions only). The second convolution (hidden -> K) uses the same trick on the
-// window's own activations, the DFT uses precomputed double tables. Windows are independent and run in
-// parallel (OpenMP over frames); results do not depend on the thread count.
+// expensive one: C_in * hidden * N * N multiply-adds per window, T windows. All windows come from one padded
+// sequence, so (1) the per-tap products G_i = padded * W_i are computed once for all frames (N small GEMMs),
+// and (2) output frame j of window t, the sum of G_i over the taps i that stay inside the window, is a prefix
+// (j >= N/2) or suffix (j < N/2) sum along the diagonal t + j of the tap products; those running sums are
+// computed once, so each window's first convolution is N row copies. LayerNorm, ELU, the second convolution
+// (one small GEMM + N * K row additions), the exact DFT (precomputed tables) and phase_fc run per window.
+// Windows are independent and run in parallel (OpenMP over frames); results do not depend on the thread count.
 #pragma once
 
 #ifdef _OPENMP
@@ -39,8 +40,10 @@ class PeriodicAutoencoder {
  public:
   /// Per-window buffers of the encoder (one per thread).
   struct WindowScratch {
-    Mat e;  ///< first conv / norm / ELU, channel-major [hidden, N]
-    Mat l;  ///< latent curves, channel-major [K, N]
+    Mat e;             ///< first conv / norm / ELU [N, hidden]
+    RowVec mean, inv;  ///< LayerNorm statistics [hidden]
+    Mat h;             ///< second conv per-tap products [N * K, N]
+    Mat l;             ///< latent curves, channel-major [K, N]
   };
   /// Decoder buffers.
   struct DecodeScratch {
@@ -52,16 +55,16 @@ class PeriodicAutoencoder {
   PeriodicAutoencoder(const PaeConfig& c, WeightMap w) : c_(c) {
     const std::int64_t n = c.window, cin = c.in_channels, hid = c.hidden, k = c.channels;
     half_ = n / 2;
-    // enc_conv1 as W1 [N * hidden, C]: row block i = tap i (w[:, :, i]).
+    // enc_conv1 as W1 [C, N * hidden]: column block i = tap i (w[:, :, i]^T).
     const Mat w1 = w.take_conv1d("enc_conv1.weight", hid, cin, n);  // [N * C, hidden], row i * C + c
-    w1_.resize(n * hid, cin);
-    for (std::int64_t i = 0; i < n; ++i) w1_.middleRows(i * hid, hid) = w1.middleRows(i * cin, cin).transpose();
-    b1_ = w.take_vec("enc_conv1.bias", hid);
-    g1_ = w.take_vec("enc_norm1.weight", n).transpose();
-    be1_ = w.take_vec("enc_norm1.bias", n).transpose();
+    w1_.resize(cin, n * hid);
+    for (std::int64_t i = 0; i < n; ++i) w1_.middleCols(i * hid, hid) = w1.middleRows(i * cin, cin);
+    b1_ = w.take_vec("enc_conv1.bias", hid).transpose();
+    g1_ = w.take_vec("enc_norm1.weight", n);
+    be1_ = w.take_vec("enc_norm1.bias", n);
     const Mat w2 = w.take_conv1d("enc_conv2.weight", k, hid, n);  // [N * hidden, K], row i * hidden + o
-    w2_.resize(k, n * hid);                                        // [K, N * hidden], column i * hidden + o
-    for (std::int64_t i = 0; i < n; ++i) w2_.middleCols(i * hid, hid) = w2.middleRows(i * hid, hid).transpose();
+    w2_.resize(n * k, hid);                                        // [N * K, hidden], row i * K + q = w[q, :, i]
+    for (std::int64_t i = 0; i < n; ++i) w2_.middleRows(i * k, k) = w2.middleRows(i * hid, hid).transpose();
     b2_ = w.take_vec("enc_conv2.bias", k);
     fc_w_.resize(k);
     fc_b_.resize(k);
@@ -93,56 +96,75 @@ class PeriodicAutoencoder {
       args_[j] = -seconds / 2 + seconds * static_cast<double>(j) / static_cast<double>(n - 1);
   }
 
-  /// The first convolution's per-tap products of every frame, channel-major: rows [i * hidden, (i + 1) * hidden)
-  /// of `g` ([N * hidden, R], R = padded.rows()) hold W_i [hidden, C] * padded^T for tap i. Computes taps
-  /// [i0, i1) only (threads split the taps).
+  /// Step 1 of the first convolution: per-tap products of every frame. `g` [N * R2, hidden], R2 = R + N - 1
+  /// (R = padded.rows()): block i (rows i * R2 ..) holds N/2 zero rows, padded [R, C] * W_i [C, hidden], N/2
+  /// zero rows. Computes taps [i0, i1) (threads split the taps).
   void tap_products(const MatRef& padded, Mat& g, std::int64_t i0, std::int64_t i1) const {
-    const std::int64_t hid = c_.hidden;
-    g.middleRows(i0 * hid, (i1 - i0) * hid).noalias() = w1_.middleRows(i0 * hid, (i1 - i0) * hid) * padded.transpose();
+    const std::int64_t r = padded.rows(), r2 = r + c_.window - 1, hid = c_.hidden;
+    for (std::int64_t i = i0; i < i1; ++i) {
+      g.middleRows(i * r2, half_).setZero();
+      g.middleRows(i * r2 + half_, r).noalias() = padded * w1_.middleCols(i * hid, hid);
+      g.middleRows(i * r2 + half_ + r, half_).setZero();
+    }
   }
 
-  /// (A, F, S, B) of the K channels of window t (frames t - N/2 .. t + N/2 of the clip, i.e. rows t .. t + N - 1
-  /// of the padded sequence whose tap products are `g`). Each output points at K floats.
-  void window_params(const Mat& g, std::int64_t t, float* amp, float* freq, float* shift, float* offset,
-                     WindowScratch& s) const {
-    const std::int64_t n = c_.window, hid = c_.hidden, k = c_.channels, r = g.cols();
-    // Conv 1: tap i adds a contiguous run of its products to the output frames for which it stays inside the
-    // window: e[o, j] += G_i[o, t + j + i - N/2] for j in [lo_i, hi_i].
-    s.e.resize(hid, n);
-    s.e.colwise() = b1_;
-    for (std::int64_t i = 0; i < n; ++i) {
-      const std::int64_t lo = std::max<std::int64_t>(0, half_ - i), hi = std::min<std::int64_t>(n - 1, n - 1 + half_ - i);
-      const std::int64_t cnt = hi - lo + 1, src = t + lo + i - half_;
-      for (std::int64_t o = 0; o < hid; ++o) {
-        float* __restrict e = s.e.data() + o * n + lo;
-        const float* __restrict gp = g.data() + (i * hid + o) * r + src;
-        for (std::int64_t j = 0; j < cnt; ++j) e[j] += gp[j];
+  /// Step 2: running sums of the tap products along every diagonal d (d_idx = d + N/2 in [d0, d1)):
+  /// pre[d_idx * N + m] = sum_{i <= m} G_i[d + i], suf[d_idx * N + m] = sum_{i >= m} G_i[d + i] (rows of
+  /// `hidden` floats; pre, suf [R * N, hidden]). Output frame j of window t is the sum over the taps that stay
+  /// inside the window, which is pre[(t + j) N + N - 1 + N/2 - j] for j >= N/2 and suf[(t + j) N + N/2 - j]
+  /// for j < N/2: a copy per frame instead of ~N additions.
+  void diagonal_sums(const Mat& g, Mat& pre, Mat& suf, std::int64_t d0, std::int64_t d1) const {
+    const std::int64_t n = c_.window, hid = c_.hidden, r2 = g.rows() / n;
+    for (std::int64_t d = d0; d < d1; ++d) {
+      float* __restrict p = pre.data() + d * n * hid;
+      float* __restrict q = suf.data() + d * n * hid;
+      for (std::int64_t o = 0; o < hid; ++o) p[o] = g.data()[d * hid + o];
+      for (std::int64_t i = 1; i < n; ++i) {
+        const float* __restrict gi = g.data() + (i * (r2 + 1) + d) * hid;
+        for (std::int64_t o = 0; o < hid; ++o) p[i * hid + o] = p[(i - 1) * hid + o] + gi[o];
       }
+      const float* __restrict gl = g.data() + ((n - 1) * (r2 + 1) + d) * hid;
+      for (std::int64_t o = 0; o < hid; ++o) q[(n - 1) * hid + o] = gl[o];
+      for (std::int64_t i = n - 2; i >= 0; --i) {
+        const float* __restrict gi = g.data() + (i * (r2 + 1) + d) * hid;
+        for (std::int64_t o = 0; o < hid; ++o) q[i * hid + o] = q[(i + 1) * hid + o] + gi[o];
+      }
+    }
+  }
+
+  /// (A, F, S, B) of the K channels of window t (frames t - N/2 .. t + N/2 of the clip) from the diagonal sums.
+  /// Each output points at K floats.
+  void window_params(const Mat& pre, const Mat& suf, std::int64_t t, float* amp, float* freq, float* shift,
+                     float* offset, WindowScratch& s) const {
+    const std::int64_t n = c_.window, hid = c_.hidden, k = c_.channels;
+    // Conv 1.
+    s.e.resize(n, hid);
+    for (std::int64_t j = 0; j < n; ++j) {
+      const float* src = j >= half_ ? pre.data() + ((t + j) * n + n - 1 + half_ - j) * hid
+                                    : suf.data() + ((t + j) * n + half_ - j) * hid;
+      s.e.row(j) = Eigen::Map<const RowVec>(src, hid) + b1_;
     }
     // LayerNorm over the window's frames (per channel; weight and bias per frame), then ELU.
+    s.mean.resize(1, hid);
+    s.inv.resize(1, hid);
     const float inv_n = 1.0f / static_cast<float>(n);
-    for (std::int64_t o = 0; o < hid; ++o) {
-      auto row = s.e.row(o).array();
-      row -= row.sum() * inv_n;
-      row = row * (1.0f / std::sqrt(row.square().sum() * inv_n + 1e-5f)) * g1_.array() + be1_.array();
-    }
+    s.mean = s.e.colwise().sum() * inv_n;
+    s.e.rowwise() -= s.mean;
+    s.inv = (s.e.array().square().colwise().sum() * inv_n + 1e-5f).rsqrt().matrix();
+    s.e.array().rowwise() *= s.inv.array();
+    s.e.array().colwise() *= g1_.array();
+    s.e.array().colwise() += be1_.array();
     nn::elu_(s.e);
     // Conv 2 (hidden -> K) on the window's own activations, zero padding inside the window:
-    // l[q, j] = b2[q] + sum_i sum_o W2[q, o, i] e[o, j + i - N/2].
+    // h = W2 [N * K, hidden] * e^T, l[q, j] = b2[q] + sum_i h[i * K + q, j + i - N/2] over the valid taps.
+    s.h.resize(n * k, n);
+    s.h.noalias() = w2_ * s.e.transpose();
     s.l.resize(k, n);
     s.l.colwise() = b2_;
-    for (std::int64_t q = 0; q < k; ++q) {
-      float* __restrict l = s.l.data() + q * n;
-      for (std::int64_t i = 0; i < n; ++i) {
-        const std::int64_t lo = std::max<std::int64_t>(0, half_ - i), hi = std::min<std::int64_t>(n - 1, n - 1 + half_ - i);
-        const std::int64_t cnt = hi - lo + 1;
-        const float* wq = w2_.data() + q * w2_.cols() + i * hid;
-        for (std::int64_t o = 0; o < hid; ++o) {
-          const float wv = wq[o];
-          const float* __restrict ep = s.e.data() + o * n + lo + i - half_;
-          for (std::int64_t j = 0; j < cnt; ++j) l[lo + j] += wv * ep[j];
-        }
-      }
+    for (std::int64_t i = 0; i < n; ++i) {
+      const std::int64_t lo = std::max<std::int64_t>(0, half_ - i), hi = std::min<std::int64_t>(n - 1, n - 1 + half_ - i);
+      for (std::int64_t q = 0; q < k; ++q)
+        s.l.row(q).segment(lo, hi - lo + 1) += s.h.row(i * k + q).segment(lo + i - half_, hi - lo + 1);
     }
     params_of_latent(s.l, amp, freq, shift, offset);
   }
@@ -197,9 +219,10 @@ class PeriodicAutoencoder {
  private:
   PaeConfig c_;
   std::int64_t half_ = 0;
-  Mat w1_, w2_;                // [N * hidden, C], [K, N * hidden]
-  Vec b1_, b2_;
-  RowVec g1_, be1_;            // enc_norm1 [N]
+  Mat w1_, w2_;                // [C, N * hidden], [N * K, hidden]
+  RowVec b1_;
+  Vec b2_;
+  Vec g1_, be1_;               // enc_norm1 [N]
   std::vector<Eigen::MatrixXd> fc_w_;  // [2, N] per channel
   std::vector<Eigen::VectorXd> fc_b_;
   nn::Conv1d dec_conv1_, dec_conv2_;
@@ -212,11 +235,11 @@ class PeriodicAutoencoder {
 /// phase_parts(). Immutable after construction (shareable across threads).
 class PhaseExtractor {
  public:
-  /// Buffers of extract(): padded part input [T + N - 1, C] and tap products [N * hidden, T + N - 1] (shared), one
-  /// WindowScratch per OpenMP thread.
+  /// Buffers of extract(): padded part input [T + N - 1, C], tap products and their diagonal sums (shared; about
+  /// 2 (T + N) N hidden floats), one WindowScratch per OpenMP thread.
   /// No allocation after the first call with the same number of frames and threads.
   struct Workspace {
-    Mat padded, g;
+    Mat padded, g, pre, suf;
     std::vector<PeriodicAutoencoder::WindowScratch> threads;
     PeriodicAutoencoder::DecodeScratch dec;
   };
@@ -260,15 +283,21 @@ class PhaseExtractor {
         const std::int64_t src = std::clamp<std::int64_t>(r - half, 0, t_len - 1);
         for (std::int64_t c = 0; c < cin; ++c) ws.padded(r, c) = features(src, idx[c]);
       }
-      ws.g.resize(n * pae.config().hidden, rows);
+      const std::int64_t hid = pae.config().hidden;
+      ws.g.resize(n * (rows + n - 1), hid);
+      ws.pre.resize(rows * n, hid);
+      ws.suf.resize(rows * n, hid);
       const std::int64_t col = static_cast<std::int64_t>(p) * k;
       const MatRef padded = ws.padded.leftCols(cin);
-      // One parallel region per part: the tap products split by taps, then the windows. Inside the region
-      // Eigen's products run single-threaded on stack buffers (no allocation, no nested threads).
+      // One parallel region per part: tap products (split by taps), diagonal sums (split by diagonals), then
+      // the windows. Inside the region Eigen's products run single-threaded on stack buffers (no allocation,
+      // no nested threads).
 #pragma omp parallel
       {
 #pragma omp for schedule(static)
         for (std::int64_t i = 0; i < n; ++i) pae.tap_products(padded, ws.g, i, i + 1);
+#pragma omp for schedule(static)
+        for (std::int64_t d = 0; d < rows; d += 8) pae.diagonal_sums(ws.g, ws.pre, ws.suf, d, std::min(rows, d + 8));
 #pragma omp for schedule(static)
         for (std::int64_t t = 0; t < t_len; ++t) {
 #ifdef _OPENMP
@@ -276,7 +305,7 @@ class PhaseExtractor {
 #else
           PeriodicAutoencoder::WindowScratch& s = ws.threads[0];
 #endif
-          pae.window_params(ws.g, t, out.A.data() + t * out.A.cols() + col, out.F.data() + t * out.F.cols() + col,
+          pae.window_params(ws.pre, ws.suf, t, out.A.data() + t * out.A.cols() + col, out.F.data() + t * out.F.cols() + col,
                             out.S.data() + t * out.S.cols() + col, out.B.data() + t * out.B.cols() + col, s);
         }
       }

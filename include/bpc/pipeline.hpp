@@ -1,0 +1,206 @@
+// bpc/pipeline.hpp - the generation pipeline of bpc as a C++ API (docs/api.md): load an exported model
+// directory, generate motion from text with LCM / DDIM / rectified flow, extract body-part phase, edit it and
+// generate again under Phase ControlNet control. The numerical twin of tools/bpc_ref/pipeline.py.
+//
+//   bpc::Model model = bpc::Model::load("data/model");        // immutable, share between threads
+//   bpc::Context ctx(model);                                    // one per thread (scratch buffers)
+//   bpc::GenerateParams p;
+//   p.text = "a person waves with the right hand"; p.n_frames = 120; p.seed = 7;
+//   const bpc::Motion& m = ctx.generate(p);                     // features, joints, rotations
+//   bpc::phase::PhaseParams ph = ctx.extract_phase(m.features_norm);
+//   p.control = model.apply_edits(ph, {"right_arm.A*=1.5", "legs.F*=0.5"});   // the edited manifold
+//   ctx.generate(p);                                            // the edited motion
+//   model.write_bvh("edited.bvh", ctx.last());
+//
+// Errors are bpc::Error with a message naming what is wrong (file, component, parameter, body part, ...).
+//
+// Threading: a Model is immutable after load() (copies share the same components); any number of Contexts
+// on any number of threads may use one Model at the same time. A Context is used by one thread at a time.
+// Allocation: Context::generate_features() allocates nothing after the first call with the same sizes
+// (sampler, steps, frames, control or not), apart from what Eigen's multi-threaded GEMM does when OpenMP runs
+// it on several threads; generate() adds the kinematics (joint positions, rotations), which allocate.
+//
+// The implementation is compiled once, in src/pipeline.cpp (this header is light: no kernel code).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bpc/core/error.hpp"
+#include "bpc/core/tensor.hpp"
+#include "bpc/phase/edits.hpp"
+#include "bpc/phase/params.hpp"
+#include "bpc/phase/parts.hpp"
+#include "bpc/sampler/samplers.hpp"
+
+namespace bpc {
+
+namespace skel {
+class Skeleton;
+}
+
+/// The model directory's format version this library reads (model.json "format_version").
+constexpr int kModelFormatVersion = 1;
+
+/// One component of a model directory (model.json "components" entry + what the loader found).
+struct ComponentInfo {
+  std::string name;             ///< e.g. "vae", "denoiser_lcm", "controlnet_flow"
+  std::string file;             ///< file name inside the model directory
+  std::string sha256;           ///< checksum (verified at load)
+  std::string config_json;      ///< the component's config, JSON text
+  std::int64_t bytes = 0;       ///< file size
+  std::int64_t tensors = 0;     ///< number of arrays in the .npz
+  std::int64_t parameters = 0;  ///< total number of values in the .npz
+  bool used = false;            ///< false for a component this library does not know (ignored)
+};
+
+/// model.json "sampling": the defaults a GenerateParams field left empty takes.
+struct SamplingDefaults {
+  int lcm_steps = 1, ddim_steps = 50, flow_steps = 20;
+  double lcm_guidance = 7.5, ddim_guidance = 7.5, flow_guidance = 5.0, control_strength = 1.0;
+};
+
+/// What to generate. Text or embedding; everything left empty takes the model's default.
+struct GenerateParams {
+  std::string text;              ///< UTF-8 prompt (used when `embedding` is empty)
+  Mat embedding;                 ///< [1, text_dim] text embedding; empty = embed `text`
+  int n_frames = 120;            ///< 1 .. max_frames (frames at the model's fps)
+  std::uint64_t seed = 0;        ///< noise seed (bpc::Rng, the same stream as tools/bpc_ref/rng.py)
+  SamplerKind sampler = SamplerKind::LCM;
+  int steps = 0;                 ///< 0 = model default; LCM: a key of model.json schedule.lcm_timesteps
+  std::optional<double> guidance;  ///< LCM: the embedded w; DDIM / flow: the CFG scale (1 = no uncond. call)
+  Mat control;                   ///< phase manifold [n_frames, manifold_width]; empty = no control
+  std::optional<double> strength;  ///< ControlNet residual scale (default: model.json control_strength)
+  /// z_T [n_latent, latent_dim]; empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
+  /// so LCM's re-noising tensors are those of `seed` either way.
+  Mat initial_noise;
+};
+
+/// A generated motion. Features are at the model's fps, one row per frame.
+struct Motion {
+  Mat features_norm;  ///< [T, D] normalised features (the VAE decoder's output)
+  Mat features;       ///< [T, D] features_norm * std + mean
+  Mat positions;      ///< [T, J * 3] global joint positions, metres (recover_from_ric); empty from generate_features
+  Mat rotations;      ///< [T, J * 4] local joint rotations, unit quaternions w x y z (joint 0 global)
+  double fps = 20;
+  int n_frames() const { return static_cast<int>(features.rows()); }
+};
+
+namespace detail {
+struct ModelImpl;
+struct ContextImpl;
+}  // namespace detail
+
+/// A loaded model directory: every component present, motion statistics, skeleton, vocabulary, schedule.
+/// Immutable; copies share the components (cheap to copy, safe to share between threads).
+class Model {
+ public:
+  /// Reads dir/model.json, checks the format version and the SHA-256 of every file (an error names the file),
+  /// builds every known component present, loads motion_stats.npz and the skeleton.
+  /// Requires vae, text_encoder and at least one denoiser.
+  static Model load(const std::string& dir);
+
+  const std::string& dir() const;
+  const std::string& name() const;
+  int format_version() const;
+  const std::vector<ComponentInfo>& components() const;
+  const SamplingDefaults& defaults() const;
+
+  int max_frames() const;     ///< VAE max_frames
+  int n_features() const;     ///< D (VAE nfeats = skeleton feature_dim)
+  int n_joints() const;       ///< J (skeleton)
+  int text_dim() const;
+  int max_words() const;
+  int n_latent() const;
+  int latent_dim() const;
+  double fps() const;
+  bool has_sampler(SamplerKind k) const;   ///< the denoiser of that sampler is present (ddim = denoiser_ddpm)
+  bool has_control(SamplerKind k) const;   ///< a Phase ControlNet for that sampler is present
+  bool has_phase_extractor() const;
+  int phase_parts() const;       ///< body parts of the phase model (5)
+  int phase_channels() const;    ///< K per part (0 without an extractor and a ControlNet)
+  bool phase_with_offset() const;  ///< the manifold carries B
+  int manifold_width() const;    ///< 2 P K (+ P K with offsets)
+  /// Steps a generation with `p` would use (p.steps or the default), and its guidance.
+  int steps_for(const GenerateParams& p) const;
+  double guidance_for(const GenerateParams& p) const;
+
+  const skel::Skeleton& skeleton() const;
+  const phase::BodyParts& body_parts() const;
+  const RowVec& feature_mean() const;  ///< [1, D] (motion_stats.npz mean)
+  const RowVec& feature_std() const;   ///< [1, D] (motion_stats.npz std)
+  Mat normalise(const MatRef& features) const;
+  Mat denormalise(const MatRef& features_norm) const;
+
+  /// A user's reference motion: BVH file -> unnormalised features [T - 1, D] at the model's fps
+  /// (skel::bvh_to_features). Normalise before extract_phase.
+  Mat load_bvh_features(const std::string& path) const;
+  /// Edits (strings, phase::parse_edit grammar, or structs) applied in order; returns the edited parameters.
+  phase::PhaseParams edit_params(const phase::PhaseParams& params, const std::vector<phase::PhaseEdit>& edits) const;
+  phase::PhaseParams edit_params(const phase::PhaseParams& params, const std::vector<std::string>& edits) const;
+  /// The phase manifold [T, manifold_width] of `params` (with the model's offset setting).
+  Mat manifold(const phase::PhaseParams& params) const;
+  /// edit_params + manifold: what GenerateParams::control takes.
+  Mat apply_edits(const phase::PhaseParams& params, const std::vector<std::string>& edits) const;
+  Mat apply_edits(const phase::PhaseParams& params, const std::vector<phase::PhaseEdit>& edits) const;
+
+  /// Kinematics of features [T, D] (unnormalised): fills m.positions and m.rotations.
+  void kinematics(Motion& m) const;
+  /// BVH / JSON of a motion (its unnormalised features), via the skeleton module.
+  std::string to_bvh(const Motion& m) const;
+  std::string to_json(const Motion& m, int indent = -1) const;
+  void write_bvh(const std::string& path, const Motion& m) const;
+  void write_json(const std::string& path, const Motion& m, int indent = -1) const;
+
+  /// Throws bpc::Error when `p` cannot be generated by this model (frames, sampler, steps, guidance,
+  /// strength, NaN / shape of embedding, control and noise). generate() calls it first.
+  void validate(const GenerateParams& p) const;
+
+  const detail::ModelImpl& impl() const { return *impl_; }
+
+ private:
+  std::shared_ptr<const detail::ModelImpl> impl_;
+  friend class Context;
+};
+
+/// Per-thread state: scratch buffers of every component and the last generated motion.
+class Context {
+ public:
+  explicit Context(const Model& model);
+  ~Context();
+  Context(Context&&) noexcept;
+  Context& operator=(Context&&) noexcept;
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  const Model& model() const;
+
+  /// Text embedding [1, text_dim] of `text`; `unknown` (nullable) receives the words not in the vocabulary.
+  Mat embed(const std::string& text, std::vector<std::string>* unknown = nullptr);
+  /// Generates into last(): features_norm and features only (no allocation after the first call with the
+  /// same sizes when `p.embedding` is given).
+  const Motion& generate_features(const GenerateParams& p);
+  /// generate_features + kinematics (positions, rotations).
+  const Motion& generate(const GenerateParams& p);
+  /// The last generated motion (empty before the first generate).
+  const Motion& last() const;
+  bool has_last() const;
+
+  /// Phase parameters of normalised features [T, D] (T >= 1). Throws without a phase extractor or for
+  /// non-finite features.
+  phase::PhaseParams extract_phase(const MatRef& features_norm);
+  void extract_phase(const MatRef& features_norm, phase::PhaseParams& out);
+  /// Of the last generated motion.
+  phase::PhaseParams extract_phase();
+
+ private:
+  std::unique_ptr<detail::ContextImpl> impl_;
+};
+
+/// The library version ("0.1.0").
+const char* version();
+
+}  // namespace bpc

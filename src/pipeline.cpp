@@ -1,0 +1,628 @@
+// src/pipeline.cpp - bpc::Model / bpc::Context (include/bpc/pipeline.hpp): model directory loading with
+// checksums, the generation loop (tools/bpc_ref/pipeline.py Model.generate), phase extraction and edits.
+// Compiled once: this is the only translation unit that instantiates the model components for the pipeline.
+#include "bpc/pipeline.hpp"
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "bpc/core/config.hpp"
+#include "bpc/core/npz.hpp"
+#include "bpc/core/weights.hpp"
+#include "bpc/model/all.hpp"
+#include "bpc/sampler/all.hpp"
+#include "bpc/skeleton/all.hpp"
+
+namespace bpc {
+
+const char* version() { return "0.1.0"; }
+
+namespace detail {
+
+// ---- SHA-256 (FIPS 180-4), for the model.json checksums ------------------------------------------------
+class Sha256 {
+ public:
+  Sha256() { reset(); }
+  void update(const unsigned char* p, size_t n) {
+    total_ += n;
+    while (n > 0) {
+      const size_t k = std::min(n, size_t(64) - used_);
+      std::memcpy(buf_ + used_, p, k);
+      used_ += k, p += k, n -= k;
+      if (used_ == 64) block(buf_), used_ = 0;
+    }
+  }
+  std::string hex() {
+    const std::uint64_t bits = total_ * 8;
+    const unsigned char pad = 0x80, zero = 0;
+    update(&pad, 1);
+    while (used_ != 56) update(&zero, 1);
+    unsigned char len[8];
+    for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>(bits >> (56 - 8 * i));
+    update(len, 8);
+    static const char* digits = "0123456789abcdef";
+    std::string out;
+    for (std::uint32_t v : h_)
+      for (int i = 7; i >= 0; --i) out += digits[(v >> (4 * i)) & 15];
+    return out;
+  }
+
+ private:
+  std::uint32_t h_[8];
+  unsigned char buf_[64];
+  size_t used_ = 0;
+  std::uint64_t total_ = 0;
+  void reset() {
+    static const std::uint32_t init[8] = {0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a,
+                                          0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19};
+    std::memcpy(h_, init, sizeof h_);
+  }
+  static std::uint32_t rotr(std::uint32_t x, int n) { return (x >> n) | (x << (32 - n)); }
+  void block(const unsigned char* p) {
+    static const std::uint32_t k[64] = {
+        0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4, 0xab1c5ed5,
+        0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe, 0x9bdc06a7, 0xc19bf174,
+        0xe49b69c1, 0xefbe4786, 0x0fc19dc6, 0x240ca1cc, 0x2de92c6f, 0x4a7484aa, 0x5cb0a9dc, 0x76f988da,
+        0x983e5152, 0xa831c66d, 0xb00327c8, 0xbf597fc7, 0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967,
+        0x27b70a85, 0x2e1b2138, 0x4d2c6dfc, 0x53380d13, 0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85,
+        0xa2bfe8a1, 0xa81a664b, 0xc24b8b70, 0xc76c51a3, 0xd192e819, 0xd6990624, 0xf40e3585, 0x106aa070,
+        0x19a4c116, 0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a, 0x5b9cca4f, 0x682e6ff3,
+        0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7, 0xc67178f2};
+    std::uint32_t w[64];
+    for (int i = 0; i < 16; ++i)
+      w[i] = (std::uint32_t(p[4 * i]) << 24) | (std::uint32_t(p[4 * i + 1]) << 16) | (std::uint32_t(p[4 * i + 2]) << 8) |
+             std::uint32_t(p[4 * i + 3]);
+    for (int i = 16; i < 64; ++i) {
+      const std::uint32_t s0 = rotr(w[i - 15], 7) ^ rotr(w[i - 15], 18) ^ (w[i - 15] >> 3);
+      const std::uint32_t s1 = rotr(w[i - 2], 17) ^ rotr(w[i - 2], 19) ^ (w[i - 2] >> 10);
+      w[i] = w[i - 16] + s0 + w[i - 7] + s1;
+    }
+    std::uint32_t a = h_[0], b = h_[1], c = h_[2], d = h_[3], e = h_[4], f = h_[5], g = h_[6], h = h_[7];
+    for (int i = 0; i < 64; ++i) {
+      const std::uint32_t t1 = h + (rotr(e, 6) ^ rotr(e, 11) ^ rotr(e, 25)) + ((e & f) ^ (~e & g)) + k[i] + w[i];
+      const std::uint32_t t2 = (rotr(a, 2) ^ rotr(a, 13) ^ rotr(a, 22)) + ((a & b) ^ (a & c) ^ (b & c));
+      h = g, g = f, f = e, e = d + t1, d = c, c = b, b = a, a = t1 + t2;
+    }
+    h_[0] += a, h_[1] += b, h_[2] += c, h_[3] += d, h_[4] += e, h_[5] += f, h_[6] += g, h_[7] += h;
+  }
+};
+
+std::string read_file_bytes(const std::string& path, const std::string& what) {
+  std::ifstream f(path, std::ios::binary);
+  BPC_CHECK(f.good(), what, ": file '", path, "' not found or unreadable");
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+std::string sha256_hex(const std::string& bytes) {
+  Sha256 s;
+  s.update(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size());
+  return s.hex();
+}
+
+int kind_index(SamplerKind k) { return k == SamplerKind::DDIM ? 0 : k == SamplerKind::LCM ? 1 : 2; }
+
+bool all_finite(const MatRef& m) { return m.size() == 0 || m.allFinite(); }
+
+struct ModelImpl {
+  std::string dir, name;
+  int format_version = 0;
+  std::vector<ComponentInfo> comps;
+  SamplingDefaults defaults;
+  skel::Skeleton skeleton;
+  RowVec mean, std_;
+  model::MotionVAE vae;
+  model::TextEncoder text;
+  model::Vocabulary vocab;
+  std::unique_ptr<model::Denoiser> den[3];          // ddim (denoiser_ddpm), lcm, flow
+  std::unique_ptr<model::PhaseControlNet> cn[3];    // -, controlnet_lcm, controlnet_flow
+  std::unique_ptr<model::PhaseExtractor> extractor;
+  DDPMSchedule schedule;
+  std::map<int, std::vector<int>> lcm_ts;
+  int ddim_offset = 1;
+  double flow_scale = 1000.0;
+  int phase_channels = 0;
+  bool with_offset = false;
+  int manifold_width = 0;
+};
+
+struct ContextImpl {
+  Model model;
+  model::TextEncoder::Workspace te;
+  model::Denoiser::Workspace den;
+  model::PhaseControlNet::Workspace cn;
+  model::MotionVAE::Workspace vae;
+  model::PhaseExtractor::Workspace pe;
+  SamplerScratch ss;
+  std::vector<Mat> res;
+  Mat emb, zero, z, control;
+  Motion last;
+  bool has_last = false;
+  explicit ContextImpl(const Model& m) : model(m) {}
+};
+
+}  // namespace detail
+
+using detail::ModelImpl;
+
+// ---- Model ------------------------------------------------------------------------------------------------
+
+Model Model::load(const std::string& dir_in) {
+  auto m = std::make_shared<ModelImpl>();
+  std::string dir = dir_in;
+  while (dir.size() > 1 && dir.back() == '/') dir.pop_back();
+  m->dir = dir;
+  const std::string where = "model '" + dir + "'";
+  const std::string json_path = dir + "/model.json";
+  {
+    std::ifstream probe(json_path);
+    BPC_CHECK(probe.good(), where, ": no model.json (not an exported bpc model directory, or it does not exist)");
+  }
+  const Config meta = Config::load(json_path);
+  m->format_version = static_cast<int>(meta.at_int("format_version"));
+  BPC_CHECK(m->format_version == kModelFormatVersion, where, ": model.json format_version ", m->format_version,
+            " is not supported (this library reads version ", kModelFormatVersion, ")");
+  m->name = meta.string_or("name", "");
+  const std::string uncond = meta.string_or("unconditional_text", "zeros");
+  BPC_CHECK(uncond == "zeros", where, ": unconditional_text '", uncond, "' is not supported (only \"zeros\")");
+
+  // Checked reading of a listed file: existence and SHA-256.
+  auto checked = [&](const std::string& what, const Config& entry) -> std::pair<std::string, std::string> {
+    const std::string file = entry.at_string("file");
+    const std::string path = dir + "/" + file;
+    const std::string bytes = detail::read_file_bytes(path, where + ": " + what);
+    const std::string want = entry.at_string("sha256"), got = detail::sha256_hex(bytes);
+    BPC_CHECK(got == want, where, ": ", what, ": checksum mismatch for '", path, "': SHA-256 ", got,
+              ", model.json says ", want, " (the file is corrupt or was modified)");
+    return {path, bytes};
+  };
+
+  // Skeleton, motion statistics.
+  m->skeleton = skel::Skeleton::load(dir + "/" + meta.string_or("skeleton", "skeleton.json"));
+  {
+    auto [path, bytes] = checked("motion_stats", meta.sub("motion_stats"));
+    const NpzFile st = NpzFile::from_buffer(bytes.data(), bytes.size(), path);
+    const int D = m->skeleton.feature_dim();
+    for (const char* k : {"mean", "std"}) {
+      BPC_CHECK(st.has(k), where, ": '", path, "' has no array '", k, "'");
+      const NpyArray& a = st.at(k);
+      BPC_CHECK(a.numel() == D, where, ": '", path, "': ", k, " has shape ", shape_str(a.shape), ", the skeleton has ",
+                D, " features");
+    }
+    m->mean = st.at("mean").tensor().mat();
+    m->std_ = st.at("std").tensor().mat();
+    BPC_CHECK(m->mean.allFinite() && m->std_.allFinite() && (m->std_.array() > 0).all(), where, ": '", path,
+              "': mean / std must be finite and std positive");
+  }
+
+  // Schedule and sampling defaults.
+  const Config sch = meta.sub("schedule");
+  m->schedule = DDPMSchedule(static_cast<int>(sch.int_or("num_train_steps", 1000)), sch.float_or("beta_start", 0.00085),
+                             sch.float_or("beta_end", 0.012));
+  const std::string bs = sch.string_or("beta_schedule", "scaled_linear");
+  BPC_CHECK(bs == "scaled_linear", where, ": schedule.beta_schedule '", bs, "' is not supported (scaled_linear)");
+  BPC_CHECK(sch.float_or("lcm_sigma_data", 0.5) == 0.5 && sch.float_or("lcm_timestep_scaling", 10.0) == 10.0, where,
+            ": schedule.lcm_sigma_data / lcm_timestep_scaling other than 0.5 / 10 are not supported");
+  m->ddim_offset = static_cast<int>(sch.int_or("ddim_steps_offset", 1));
+  m->flow_scale = sch.float_or("flow_time_scale", 1000.0);
+  if (sch.has("lcm_timesteps")) {
+    const Config lt = sch.sub("lcm_timesteps");
+    for (auto it = lt.json().begin(); it != lt.json().end(); ++it) {
+      int steps = 0;
+      try {
+        steps = std::stoi(it.key());
+      } catch (...) {
+        fail(where, ": schedule.lcm_timesteps: key '", it.key(), "' is not a step count");
+      }
+      std::vector<int> ts;
+      for (auto v : lt.at_ints(it.key())) ts.push_back(static_cast<int>(v));
+      BPC_CHECK(static_cast<int>(ts.size()) == steps, where, ": schedule.lcm_timesteps.", it.key(), " has ",
+                ts.size(), " timesteps");
+      m->lcm_ts[steps] = ts;
+    }
+  } else {
+    for (int s : {1, 2, 4}) m->lcm_ts[s] = lcm_timesteps(s);
+  }
+  if (meta.has("sampling")) {
+    const Config s = meta.sub("sampling");
+    auto& d = m->defaults;
+    d.lcm_steps = static_cast<int>(s.int_or("lcm_steps", d.lcm_steps));
+    d.ddim_steps = static_cast<int>(s.int_or("ddim_steps", d.ddim_steps));
+    d.flow_steps = static_cast<int>(s.int_or("flow_steps", d.flow_steps));
+    d.lcm_guidance = s.float_or("lcm_guidance", d.lcm_guidance);
+    d.ddim_guidance = s.float_or("ddim_guidance", d.ddim_guidance);
+    d.flow_guidance = s.float_or("flow_guidance", d.flow_guidance);
+    d.control_strength = s.float_or("control_strength", d.control_strength);
+  }
+  m->vocab = model::Vocabulary::from_json(meta.json().at("vocabulary"));
+
+  // Components.
+  const Config comps = meta.sub("components");
+  bool have_vae = false, have_text = false;
+  for (auto it = comps.json().begin(); it != comps.json().end(); ++it) {
+    const std::string name = it.key();
+    const Config entry = comps.sub(name);
+    auto [path, bytes] = checked("component '" + name + "'", entry);
+    NpzFile npz = NpzFile::from_buffer(bytes.data(), bytes.size(), path);
+    ComponentInfo info;
+    info.name = name;
+    info.file = entry.at_string("file");
+    info.sha256 = entry.at_string("sha256");
+    info.bytes = static_cast<std::int64_t>(bytes.size());
+    info.tensors = static_cast<std::int64_t>(npz.arrays().size());
+    for (const auto& kv : npz.arrays()) info.parameters += kv.second.numel();
+    const Config cfg = entry.sub("config");
+    info.config_json = cfg.json().dump();
+    info.used = true;
+    try {
+      WeightMap w(std::move(npz));
+      if (name == "vae") {
+        m->vae = model::MotionVAE(cfg, w);
+        have_vae = true;
+      } else if (name == "text_encoder") {
+        m->text = model::TextEncoder(cfg, w);
+        have_text = true;
+      } else if (name == "denoiser_ddpm" || name == "denoiser_lcm" || name == "denoiser_flow") {
+        const int k = name == "denoiser_ddpm" ? 0 : name == "denoiser_lcm" ? 1 : 2;
+        m->den[k] = std::make_unique<model::Denoiser>(cfg, w);
+      } else if (name == "controlnet_lcm" || name == "controlnet_flow") {
+        m->cn[name == "controlnet_lcm" ? 1 : 2] = std::make_unique<model::PhaseControlNet>(cfg, w);
+      } else if (name == "phase_extractor") {
+        m->extractor = std::make_unique<model::PhaseExtractor>(cfg, w);
+      } else {
+        info.used = false;  // unknown component: listed by inspect, not built
+      }
+      if (info.used) w.finish();
+    } catch (const Error& e) {
+      fail(where, ": component '", name, "': ", e.what());
+    }
+    m->comps.push_back(std::move(info));
+  }
+  BPC_CHECK(have_vae, where, ": model.json lists no 'vae' component");
+  BPC_CHECK(have_text, where, ": model.json lists no 'text_encoder' component");
+  BPC_CHECK(m->den[0] || m->den[1] || m->den[2], where, ": model.json lists no denoiser (denoiser_lcm, denoiser_ddpm or denoiser_flow)");
+
+  // Consistency between components.
+  const auto& vc = m->vae.config();
+  BPC_CHECK(vc.nfeats == m->skeleton.feature_dim(), where, ": the VAE takes ", vc.nfeats, " features, the skeleton has ",
+            m->skeleton.feature_dim());
+  BPC_CHECK(m->vocab.size() == m->text.config().vocab_size, where, ": vocabulary has ", m->vocab.size(),
+            " words, text_encoder.vocab_size is ", m->text.config().vocab_size);
+  const char* dnames[3] = {"denoiser_ddpm", "denoiser_lcm", "denoiser_flow"};
+  for (int k = 0; k < 3; ++k) {
+    if (!m->den[k]) continue;
+    const auto& dc = m->den[k]->config();
+    BPC_CHECK(dc.n_latent == vc.n_latent && dc.latent_dim == vc.latent_dim, where, ": ", dnames[k], " latent [",
+              dc.n_latent, ", ", dc.latent_dim, "] differs from the VAE's [", vc.n_latent, ", ", vc.latent_dim, "]");
+    BPC_CHECK(dc.text_dim == m->text.config().text_dim, where, ": ", dnames[k], " takes text_dim ", dc.text_dim,
+              ", the text encoder gives ", m->text.config().text_dim);
+    BPC_CHECK((k == 1) == (dc.guidance_dim > 0), where, ": ", dnames[k],
+              k == 1 ? " must embed the guidance scale (guidance_dim > 0)" : " must not embed the guidance scale");
+  }
+  const int P = static_cast<int>(model::phase_parts().size());
+  if (m->extractor) {
+    m->phase_channels = m->extractor->channels();
+    m->with_offset = m->extractor->with_offset();
+    BPC_CHECK(m->extractor->config().part_features.size() == static_cast<size_t>(P), where,
+              ": phase_extractor has the wrong number of body parts");
+    for (const auto& idx : m->extractor->config().part_features)
+      for (auto i : idx)
+        BPC_CHECK(i < vc.nfeats, where, ": phase_extractor uses feature ", i, ", the model has ", vc.nfeats);
+  }
+  for (int k = 1; k < 3; ++k) {
+    if (!m->cn[k]) continue;
+    const char* cname = k == 1 ? "controlnet_lcm" : "controlnet_flow";
+    BPC_CHECK(m->den[k], where, ": ", cname, " without its backbone ", dnames[k]);
+    const auto& cc = m->cn[k]->config();
+    const int pd = static_cast<int>(cc.phase_encoder.phase_dim);
+    if (m->phase_channels == 0) {  // no extractor: the manifold width alone says K (assume no offsets)
+      BPC_CHECK(pd % (2 * P) == 0, where, ": ", cname, " phase_dim ", pd, " is not a multiple of ", 2 * P);
+      m->phase_channels = pd / (2 * P);
+    }
+    BPC_CHECK(pd == phase::manifold_width(P, m->phase_channels, m->with_offset), where, ": ", cname, " phase_dim ", pd,
+              " differs from the phase manifold width ", phase::manifold_width(P, m->phase_channels, m->with_offset));
+    BPC_CHECK(cc.denoiser.d_model == m->den[k]->config().d_model && cc.denoiser.n_layers == m->den[k]->config().n_layers,
+              where, ": ", cname, " does not mirror ", dnames[k], " (d_model / n_layers differ)");
+    BPC_CHECK((k == 1) == (cc.denoiser.guidance_dim > 0), where, ": ", cname, " guidance_dim does not match its backbone");
+  }
+  m->manifold_width = m->phase_channels ? phase::manifold_width(P, m->phase_channels, m->with_offset) : 0;
+
+  Model out;
+  out.impl_ = std::move(m);
+  return out;
+}
+
+const std::string& Model::dir() const { return impl_->dir; }
+const std::string& Model::name() const { return impl_->name; }
+int Model::format_version() const { return impl_->format_version; }
+const std::vector<ComponentInfo>& Model::components() const { return impl_->comps; }
+const SamplingDefaults& Model::defaults() const { return impl_->defaults; }
+int Model::max_frames() const { return static_cast<int>(impl_->vae.config().max_frames); }
+int Model::n_features() const { return static_cast<int>(impl_->vae.config().nfeats); }
+int Model::n_joints() const { return impl_->skeleton.n_joints(); }
+int Model::text_dim() const { return static_cast<int>(impl_->text.config().text_dim); }
+int Model::max_words() const { return static_cast<int>(impl_->text.config().max_words); }
+int Model::n_latent() const { return static_cast<int>(impl_->vae.config().n_latent); }
+int Model::latent_dim() const { return static_cast<int>(impl_->vae.config().latent_dim); }
+double Model::fps() const { return impl_->skeleton.fps; }
+bool Model::has_sampler(SamplerKind k) const { return impl_->den[detail::kind_index(k)] != nullptr; }
+bool Model::has_control(SamplerKind k) const { return impl_->cn[detail::kind_index(k)] != nullptr; }
+bool Model::has_phase_extractor() const { return impl_->extractor != nullptr; }
+int Model::phase_parts() const { return static_cast<int>(model::phase_parts().size()); }
+int Model::phase_channels() const { return impl_->phase_channels; }
+bool Model::phase_with_offset() const { return impl_->with_offset; }
+int Model::manifold_width() const { return impl_->manifold_width; }
+const skel::Skeleton& Model::skeleton() const { return impl_->skeleton; }
+const phase::BodyParts& Model::body_parts() const { return phase::BodyParts::standard(); }
+const RowVec& Model::feature_mean() const { return impl_->mean; }
+const RowVec& Model::feature_std() const { return impl_->std_; }
+
+int Model::steps_for(const GenerateParams& p) const {
+  if (p.steps != 0) return p.steps;
+  const auto& d = impl_->defaults;
+  return p.sampler == SamplerKind::LCM ? d.lcm_steps : p.sampler == SamplerKind::DDIM ? d.ddim_steps : d.flow_steps;
+}
+double Model::guidance_for(const GenerateParams& p) const {
+  if (p.guidance) return *p.guidance;
+  const auto& d = impl_->defaults;
+  return p.sampler == SamplerKind::LCM ? d.lcm_guidance : p.sampler == SamplerKind::DDIM ? d.ddim_guidance
+                                                                                          : d.flow_guidance;
+}
+
+Mat Model::normalise(const MatRef& f) const {
+  BPC_CHECK(f.cols() == n_features(), "normalise: features have ", f.cols(), " columns, the model ", n_features());
+  Mat out = f;
+  out.array().rowwise() -= impl_->mean.array();
+  out.array().rowwise() /= impl_->std_.array();
+  return out;
+}
+Mat Model::denormalise(const MatRef& f) const {
+  BPC_CHECK(f.cols() == n_features(), "denormalise: features have ", f.cols(), " columns, the model ", n_features());
+  Mat out = f;
+  out.array().rowwise() *= impl_->std_.array();
+  out.array().rowwise() += impl_->mean.array();
+  return out;
+}
+
+Mat Model::load_bvh_features(const std::string& path) const { return skel::bvh_to_features(path, impl_->skeleton); }
+
+phase::PhaseParams Model::edit_params(const phase::PhaseParams& params,
+                                      const std::vector<phase::PhaseEdit>& edits) const {
+  BPC_CHECK(impl_->phase_channels > 0, "phase edits: the model has no phase model (no phase_extractor, no controlnet)");
+  params.validate();
+  BPC_CHECK(params.n_parts == phase_parts() && params.n_channels == phase_channels(), "phase edits: the parameters have ",
+            params.n_parts, " parts x ", params.n_channels, " channels, the model ", phase_parts(), " x ",
+            phase_channels());
+  BPC_CHECK(params.A.allFinite() && params.F.allFinite() && params.S.allFinite() && params.B.allFinite(),
+            "phase edits: the phase parameters contain NaN or infinity");
+  return phase::apply_edits(params, edits, impl_->with_offset, body_parts());
+}
+phase::PhaseParams Model::edit_params(const phase::PhaseParams& params, const std::vector<std::string>& edits) const {
+  return edit_params(params, phase::parse_edits(edits, body_parts()));
+}
+Mat Model::manifold(const phase::PhaseParams& params) const {
+  BPC_CHECK(impl_->phase_channels > 0, "phase manifold: the model has no phase model");
+  params.validate();
+  BPC_CHECK(params.n_parts == phase_parts() && params.n_channels == phase_channels(), "phase manifold: the parameters have ",
+            params.n_parts, " parts x ", params.n_channels, " channels, the model ", phase_parts(), " x ",
+            phase_channels());
+  return phase::manifold(params, impl_->with_offset);
+}
+Mat Model::apply_edits(const phase::PhaseParams& params, const std::vector<std::string>& edits) const {
+  return manifold(edit_params(params, edits));
+}
+Mat Model::apply_edits(const phase::PhaseParams& params, const std::vector<phase::PhaseEdit>& edits) const {
+  return manifold(edit_params(params, edits));
+}
+
+void Model::kinematics(Motion& m) const {
+  const auto& s = impl_->skeleton;
+  BPC_CHECK(m.features.cols() == n_features(), "kinematics: features have ", m.features.cols(), " columns, the model ",
+            n_features());
+  const int T = static_cast<int>(m.features.rows()), J = s.n_joints();
+  const auto pos = skel::recover_from_ric(m.features, s);
+  const auto rot = skel::features_to_local_rotations(m.features, s);
+  m.positions.resize(T, J * 3);
+  m.rotations.resize(T, J * 4);
+  for (int t = 0; t < T; ++t)
+    for (int j = 0; j < J; ++j) {
+      const auto& p = pos[static_cast<size_t>(t * J + j)];
+      for (int c = 0; c < 3; ++c) m.positions(t, j * 3 + c) = static_cast<float>(p[c]);
+      const glm::dquat q = skel::mat_to_quat(rot[static_cast<size_t>(t * J + j)]);
+      m.rotations(t, j * 4 + 0) = static_cast<float>(q.w);
+      m.rotations(t, j * 4 + 1) = static_cast<float>(q.x);
+      m.rotations(t, j * 4 + 2) = static_cast<float>(q.y);
+      m.rotations(t, j * 4 + 3) = static_cast<float>(q.z);
+    }
+}
+
+std::string Model::to_bvh(const Motion& m) const {
+  BPC_CHECK(m.features.rows() >= 1, "BVH output: empty motion");
+  return skel::motion_to_bvh(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton);
+}
+std::string Model::to_json(const Motion& m, int indent) const {
+  BPC_CHECK(m.features.rows() >= 1, "JSON output: empty motion");
+  return skel::motion_to_json_string(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton, indent);
+}
+namespace {
+void write_text(const std::string& path, const std::string& text, const char* what) {
+  std::ofstream f(path, std::ios::binary);
+  BPC_CHECK(f.good(), what, ": cannot open '", path, "' for writing");
+  f << text;
+  f.close();
+  BPC_CHECK(f.good(), what, ": error writing '", path, "'");
+}
+}  // namespace
+void Model::write_bvh(const std::string& path, const Motion& m) const { write_text(path, to_bvh(m), "BVH output"); }
+void Model::write_json(const std::string& path, const Motion& m, int indent) const {
+  write_text(path, to_json(m, indent), "JSON output");
+}
+
+void Model::validate(const GenerateParams& p) const {
+  const ModelImpl& m = *impl_;
+  const char* sname = sampler_kind_name(p.sampler);
+  BPC_CHECK(p.n_frames >= 1 && p.n_frames <= max_frames(), "n_frames ", p.n_frames, " is outside [1, ", max_frames(),
+            "] (the model's max_frames)");
+  if (!has_sampler(p.sampler)) {
+    std::string have;
+    for (SamplerKind k : {SamplerKind::LCM, SamplerKind::DDIM, SamplerKind::Flow})
+      if (has_sampler(k)) have += (have.empty() ? "" : ", ") + std::string(sampler_kind_name(k));
+    fail("the model has no ", sname, " sampler (component ",
+         p.sampler == SamplerKind::DDIM ? "denoiser_ddpm" : p.sampler == SamplerKind::LCM ? "denoiser_lcm" : "denoiser_flow",
+         " is missing; it has: ", have, ")");
+  }
+  const int steps = steps_for(p);
+  switch (p.sampler) {
+    case SamplerKind::LCM:
+      if (!m.lcm_ts.count(steps)) {
+        std::string av;
+        for (const auto& kv : m.lcm_ts) av += (av.empty() ? "" : ", ") + std::to_string(kv.first);
+        fail("LCM: no timestep table for ", steps, " steps in the model (available: ", av, ")");
+      }
+      break;
+    case SamplerKind::DDIM:
+      BPC_CHECK(steps >= 1 && steps <= m.schedule.num_train_steps(), "DDIM: steps must be in [1, ",
+                m.schedule.num_train_steps(), "], got ", steps);
+      break;
+    case SamplerKind::Flow:
+      BPC_CHECK(steps >= 1 && steps <= 10000, "flow: steps must be in [1, 10000], got ", steps);
+      break;
+  }
+  BPC_CHECK(std::isfinite(guidance_for(p)), "guidance must be finite, got ", guidance_for(p));
+  if (p.embedding.size() != 0) {
+    BPC_CHECK(p.embedding.size() == text_dim(), "text embedding has ", p.embedding.size(), " values, the model takes ",
+              text_dim());
+    BPC_CHECK(p.embedding.allFinite(), "text embedding contains NaN or infinity");
+  } else {
+    BPC_CHECK(!p.text.empty(), "no text and no text embedding given");
+  }
+  if (p.control.size() != 0) {
+    BPC_CHECK(has_control(p.sampler), "the model has no Phase ControlNet for the ", sname, " sampler");
+    BPC_CHECK(p.control.rows() == p.n_frames, "control phase has ", p.control.rows(), " frames, generating ", p.n_frames);
+    BPC_CHECK(p.control.cols() == manifold_width(), "control phase has ", p.control.cols(),
+              " columns, the model's phase manifold has ", manifold_width());
+    BPC_CHECK(p.control.allFinite(), "control phase contains NaN or infinity");
+  }
+  const double strength = p.strength ? *p.strength : m.defaults.control_strength;
+  BPC_CHECK(std::isfinite(strength), "control strength must be finite, got ", strength);
+  if (p.initial_noise.size() != 0) {
+    BPC_CHECK(p.initial_noise.size() == n_latent() * latent_dim(), "initial noise has ", p.initial_noise.size(),
+              " values, the latent is [", n_latent(), ", ", latent_dim(), "]");
+    BPC_CHECK(p.initial_noise.allFinite(), "initial noise contains NaN or infinity");
+  }
+}
+
+// ---- Context ----------------------------------------------------------------------------------------------
+
+Context::Context(const Model& model) : impl_(std::make_unique<detail::ContextImpl>(model)) {
+  BPC_CHECK(model.impl_ != nullptr, "Context: the model is not loaded (use Model::load)");
+}
+Context::~Context() = default;
+Context::Context(Context&&) noexcept = default;
+Context& Context::operator=(Context&&) noexcept = default;
+
+const Model& Context::model() const { return impl_->model; }
+const Motion& Context::last() const { return impl_->last; }
+bool Context::has_last() const { return impl_->has_last; }
+
+Mat Context::embed(const std::string& text, std::vector<std::string>* unknown) {
+  const ModelImpl& m = *impl_->model.impl_;
+  Mat emb;
+  auto u = m.text.embed(m.vocab, text, emb, impl_->te);
+  if (unknown) *unknown = std::move(u);
+  return emb;
+}
+
+const Motion& Context::generate_features(const GenerateParams& p) {
+  detail::ContextImpl& c = *impl_;
+  const Model& model = c.model;
+  const ModelImpl& m = *model.impl_;
+  model.validate(p);
+  c.has_last = false;
+  const int td = model.text_dim(), n = model.n_latent(), ld = model.latent_dim();
+  if (p.embedding.size() != 0) {
+    c.emb.resize(1, td);
+    std::memcpy(c.emb.data(), p.embedding.data(), sizeof(float) * static_cast<size_t>(td));
+  } else {
+    m.text.embed(m.vocab, p.text, c.emb, c.te);
+  }
+  c.zero.setZero(1, td);
+  Rng rng(p.seed);
+  c.z.resize(n, ld);
+  rng.normal(c.z.data(), static_cast<size_t>(n * ld));
+  if (p.initial_noise.size() != 0) std::memcpy(c.z.data(), p.initial_noise.data(), sizeof(float) * static_cast<size_t>(n * ld));
+
+  const int k = detail::kind_index(p.sampler);
+  const model::Denoiser& den = *m.den[k];
+  const model::PhaseControlNet* cn = p.control.size() != 0 ? m.cn[k].get() : nullptr;
+  const double strength = p.strength ? *p.strength : m.defaults.control_strength;
+  const double guidance = model.guidance_for(p);
+  const int steps = model.steps_for(p);
+  if (cn) cn->control_embedding(p.control, c.control, c.cn);
+  const bool flow = p.sampler == SamplerKind::Flow;
+  const std::optional<double> w = p.sampler == SamplerKind::LCM ? std::optional<double>(guidance) : std::nullopt;
+
+  auto predict = [&](const Mat& z, double t, bool conditional, Mat& out) {
+    const Mat& emb = conditional ? c.emb : c.zero;
+    const double tv = flow ? m.flow_scale * t : t;
+    const std::vector<Mat>* res = nullptr;
+    if (cn) {
+      cn->residuals(z, tv, emb, c.control, w, strength, c.res, c.cn);
+      res = &c.res;
+    }
+    den.forward(z, tv, emb, w, res, out, c.den);
+  };
+  switch (p.sampler) {
+    case SamplerKind::LCM:
+      lcm_sample(predict, c.z, m.schedule, m.lcm_ts.at(steps), rng, &c.ss);
+      break;
+    case SamplerKind::DDIM:
+      ddim_sample(predict, c.z, m.schedule, steps, guidance, m.ddim_offset, &c.ss);
+      break;
+    case SamplerKind::Flow:
+      flow_sample(predict, c.z, steps, guidance, &c.ss);
+      break;
+  }
+  m.vae.denormalise_latent_(c.z);
+  m.vae.decode(c.z, p.n_frames, c.last.features_norm, c.vae);
+  c.last.features.resize(c.last.features_norm.rows(), c.last.features_norm.cols());
+  c.last.features.array() = (c.last.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();
+  c.last.positions.resize(0, 0);
+  c.last.rotations.resize(0, 0);
+  c.last.fps = model.fps();
+  c.has_last = true;
+  return c.last;
+}
+
+const Motion& Context::generate(const GenerateParams& p) {
+  generate_features(p);
+  impl_->model.kinematics(impl_->last);
+  return impl_->last;
+}
+
+void Context::extract_phase(const MatRef& features_norm, phase::PhaseParams& out) {
+  const ModelImpl& m = *impl_->model.impl_;
+  BPC_CHECK(m.extractor != nullptr, "extract_phase: the model has no phase extractor (component phase_extractor)");
+  BPC_CHECK(features_norm.rows() >= 1, "extract_phase: empty motion (0 frames)");
+  BPC_CHECK(features_norm.cols() == impl_->model.n_features(), "extract_phase: features have ", features_norm.cols(),
+            " columns, the model ", impl_->model.n_features());
+  BPC_CHECK(features_norm.allFinite(), "extract_phase: the features contain NaN or infinity");
+  m.extractor->extract(features_norm, out, impl_->pe);
+}
+phase::PhaseParams Context::extract_phase(const MatRef& features_norm) {
+  phase::PhaseParams out;
+  extract_phase(features_norm, out);
+  return out;
+}
+phase::PhaseParams Context::extract_phase() {
+  BPC_CHECK(impl_->has_last, "extract_phase: no motion generated yet in this context");
+  return extract_phase(impl_->last.features_norm);
+}
+
+}  // namespace bpc
