@@ -543,8 +543,7 @@ const Motion& Context::generate_features(const GenerateParams& p) {
   detail::ContextImpl& c = *impl_;
   const Model& model = c.model;
   const ModelImpl& m = *model.impl_;
-  model.validate(p);
-  c.has_last = false;
+  model.validate(p);  // a failed generation before decoding keeps the previous motion
   const int td = model.text_dim(), n = model.n_latent(), ld = model.latent_dim();
   if (p.embedding.size() != 0) {
     c.emb.resize(1, td);
@@ -590,6 +589,7 @@ const Motion& Context::generate_features(const GenerateParams& p) {
       break;
   }
   m.vae.denormalise_latent_(c.z);
+  c.has_last = false;
   m.vae.decode(c.z, p.n_frames, c.last.features_norm, c.vae);
   c.last.features.resize(c.last.features_norm.rows(), c.last.features_norm.cols());
   c.last.features.array() = (c.last.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();

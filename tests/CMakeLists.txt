@@ -24,3 +24,18 @@ bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
 bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
+
+# Python reference tests (tools/bpc_ref): run when /usr/bin/python3 has torch and numpy
+# (scripts/setup.sh --python installs them); the C++ tests never need Python.
+set(BPC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python interpreter with torch and numpy for the reference tests")
+execute_process(COMMAND ${BPC_PYTHON} -c "import torch, numpy" RESULT_VARIABLE BPC_PY_STATUS OUTPUT_QUIET ERROR_QUIET)
+if(BPC_PY_STATUS EQUAL 0)
+  add_test(NAME python_reference
+           COMMAND ${BPC_PYTHON} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python
+           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  set_tests_properties(python_reference PROPERTIES
+                       ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/tools;OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1")
+else()
+  message(STATUS "bpc: Python reference tests skipped (${BPC_PYTHON} lacks torch/numpy; scripts/setup.sh --python)")
+endif()
+include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)

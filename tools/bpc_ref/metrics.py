@@ -216,7 +216,7 @@ def evaluate(motions: Sequence[np.ndarray], texts: Sequence[str], evaluator=None
     mm[i]: True for the MultiModality set (grouped by text_ids[i]; these are left out of the main set).
     Returns {metric: (mean, ci95)} over `times` repetitions."""
     from . import evaluator as E   # lazy: keeps the metric functions free of torch
-    if isinstance(evaluator, E.Evaluator):
+    if hasattr(evaluator, "embed_motions"):      # an Evaluator (duck-typed: `python -m` runs it as __main__)
         ev = evaluator
     else:
         ev = E.load_evaluator(evaluator) if evaluator else E.load_evaluator()

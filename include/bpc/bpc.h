@@ -1,0 +1,196 @@
+/* bpc/bpc.h - the C API of bpc: text-to-motion generation with body-part phase control (docs/api.md).
+ *
+ * A thin, stable wrapper over the C++ API (bpc/pipeline.hpp). C99; include it from C or C++.
+ *
+ * OWNERSHIP
+ *   - bpc_model_load() returns a model the caller frees with bpc_model_free(); bpc_context_create() returns a
+ *     context freed with bpc_context_free(). Free every context of a model before the model.
+ *   - Every output goes to a buffer the CALLER owns: query its size first (bpc_output_size, bpc_phase_size,
+ *     bpc_model_get_info), pass the buffer and its capacity in floats; a too small buffer is an error
+ *     (BPC_ERR_BUFFER_TOO_SMALL), never an overflow.
+ *   - Input pointers are only read during the call; the library keeps no pointer to caller memory.
+ *   - Strings returned by the library (bpc_version, bpc_last_error, bpc_model_info.name) are owned by it.
+ *
+ * THREADING
+ *   - A bpc_model is immutable once loaded: any number of threads may use one model at the same time.
+ *   - A bpc_context holds per-thread scratch buffers and the last generated motion: use one context per
+ *     thread (a context must not be used by two threads at once). Generation allocates nothing after the
+ *     first call with the same sizes (apart from the kinematics and Eigen's multi-threaded GEMM).
+ *   - bpc_last_error() is thread-local: it describes the last failed call made by the calling thread.
+ *
+ * ERRORS
+ *   Every function returning bpc_status catches all C++ exceptions. BPC_OK (0) is success; on failure the
+ *   message is in bpc_last_error(). NULL arguments are errors (BPC_ERR_INVALID_ARGUMENT), never crashes.
+ *
+ * LAYOUTS (row-major float32)
+ *   features [T, D]; joint positions [T, J, 3] (metres, global); rotations [T, J, 4] unit quaternions w x y z
+ *   (local, joint 0 global); phase parameters A, F, S, B each [T, parts * K] (column part * K + k, parts in the
+ *   order left_up, right_up, left_low, right_low, trunk); phase manifold [T, manifold_width].
+ */
+#ifndef BPC_BPC_H
+#define BPC_BPC_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BPC_VERSION_MAJOR 0
+#define BPC_VERSION_MINOR 1
+#define BPC_VERSION_PATCH 0
+
+/* ---- status ------------------------------------------------------------------------------------------- */
+typedef enum bpc_status {
+  BPC_OK = 0,
+  BPC_ERR_INVALID_ARGUMENT = 1, /* NULL pointer, out-of-range or non-finite value, bad edit, unknown part */
+  BPC_ERR_MODEL = 2,            /* model directory: missing file, checksum, format version, inconsistent sizes */
+  BPC_ERR_IO = 3,               /* reading an input file (BVH) or writing an output file */
+  BPC_ERR_UNSUPPORTED = 4,      /* the model lacks what was asked (sampler, ControlNet, phase extractor) */
+  BPC_ERR_BUFFER_TOO_SMALL = 5, /* an output buffer's capacity is below the size query's answer */
+  BPC_ERR_NO_MOTION = 6,        /* the context has not generated a motion yet */
+  BPC_ERR_OUT_OF_MEMORY = 7,
+  BPC_ERR_INTERNAL = 8          /* any other failure (a bug: please report it with bpc_last_error()) */
+} bpc_status;
+
+/* "0.1.0" */
+const char* bpc_version(void);
+/* Message of the last failed call on this thread ("" when none). Valid until the next failing call. */
+const char* bpc_last_error(void);
+/* Short name of a status ("BPC_OK", "BPC_ERR_INVALID_ARGUMENT", ...). */
+const char* bpc_status_name(bpc_status s);
+
+/* ---- model and context -------------------------------------------------------------------------------- */
+typedef struct bpc_model bpc_model;
+typedef struct bpc_context bpc_context;
+
+/* Loads an exported model directory (model.json + one .npz per component, motion_stats.npz, skeleton.json),
+ * verifying the format version and every file's SHA-256. *out is set to NULL on failure. */
+bpc_status bpc_model_load(const char* dir, bpc_model** out);
+void bpc_model_free(bpc_model* model); /* NULL is a no-op */
+
+typedef struct bpc_model_info {
+  const char* name;        /* model.json "name" (owned by the model) */
+  int format_version;
+  int max_frames;          /* generation length limit (frames) */
+  int n_features;          /* D */
+  int n_joints;            /* J */
+  int text_dim;            /* text embedding size */
+  int max_words;
+  int n_latent, latent_dim; /* initial noise is [n_latent, latent_dim] */
+  double fps;
+  int has_lcm, has_ddim, has_flow;            /* samplers present (1 / 0) */
+  int has_control_lcm, has_control_flow;      /* Phase ControlNets present */
+  int has_phase_extractor;
+  int phase_parts, phase_channels;            /* P, K */
+  int phase_with_offset;                      /* the manifold carries B (B edits allowed) */
+  int manifold_width;                         /* 2 P K (+ P K) */
+  int n_components;
+} bpc_model_info;
+bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info);
+
+/* One context per thread; preallocates its scratch on first use. */
+bpc_status bpc_context_create(const bpc_model* model, bpc_context** out);
+void bpc_context_free(bpc_context* ctx); /* NULL is a no-op */
+
+/* ---- phase parameters and edits ----------------------------------------------------------------------- */
+/* Phase parameters of one clip in caller-owned buffers; each of A, F, S, B holds n_frames * n_parts *
+ * n_channels floats (bpc_phase_size). As an output, n_frames / n_parts / n_channels are filled in. */
+typedef struct bpc_phase {
+  int n_frames, n_parts, n_channels;
+  float* A; /* amplitude */
+  float* F; /* frequency (Hz) */
+  float* S; /* phase shift (cycles) */
+  float* B; /* offset */
+} bpc_phase;
+
+/* Floats per parameter (A, F, S or B) of a clip of n_frames frames: n_frames * parts * channels (0 on error). */
+size_t bpc_phase_size(const bpc_model* model, int n_frames);
+
+/* One edit as a struct (the same as an edit string "part.K[.channel](*=|+=)value[@start:end[:blend]]"). */
+typedef struct bpc_edit {
+  const char* part; /* part, alias or group: left_up right_up left_low right_low trunk, left_arm right_arm
+                       left_leg right_leg, arms legs all */
+  char kind;        /* 'A' (scale), 'F' (scale, phase re-integrated), 'S' (shift, cycles), 'B' (shift) */
+  int channel;      /* phase channel, -1 = all */
+  double value;     /* scale for A / F, shift for S / B */
+  int start, end;   /* frame range [start, end); end = -1: the whole clip (start ignored) */
+  int blend;        /* linear ramp frames outside each edge */
+} bpc_edit;
+
+/* Applies edits in order to `params`: edit strings (`edits`, n_edits of them, may be NULL when n_edits == 0)
+ * first, then edit structs (`edit_structs`, n_structs). Writes the edited parameters to `out_params`
+ * (nullable; its buffers as for bpc_extract_phase) and the phase manifold to `manifold` (nullable;
+ * n_frames * manifold_width floats, capacity `manifold_capacity`). */
+bpc_status bpc_apply_edits(const bpc_model* model, const bpc_phase* params, const char* const* edits, int n_edits,
+                           const bpc_edit* edit_structs, int n_structs, bpc_phase* out_params, float* manifold,
+                           size_t manifold_capacity);
+
+/* The phase manifold of `params` (no edits): n_frames * manifold_width floats. */
+bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* params, float* manifold, size_t capacity);
+
+/* ---- generation --------------------------------------------------------------------------------------- */
+typedef enum bpc_sampler { BPC_SAMPLER_LCM = 0, BPC_SAMPLER_DDIM = 1, BPC_SAMPLER_FLOW = 2 } bpc_sampler;
+
+typedef struct bpc_generate_params {
+  const char* text;              /* UTF-8 prompt; used when text_embedding is NULL */
+  const float* text_embedding;   /* [text_dim] or NULL */
+  int text_embedding_size;       /* number of floats in text_embedding */
+  int n_frames;                  /* 1 .. max_frames (default 120) */
+  uint64_t seed;                 /* noise seed (default 0) */
+  bpc_sampler sampler;           /* default LCM */
+  int steps;                     /* 0 = model default (LCM: 1, 2 or 4) */
+  double guidance;               /* < 0 = model default; LCM: embedded w, DDIM / flow: CFG scale */
+  /* Control (optional). Either a manifold [control_frames, control_width] ... */
+  const float* control_manifold;
+  int control_frames, control_width;
+  /* ... or phase parameters (e.g. from bpc_extract_phase), turned into the manifold after `edits` (edit
+   * strings, n_edits) are applied to them. control_manifold wins when both are given. */
+  const bpc_phase* control_phase;
+  const char* const* edits;
+  int n_edits;
+  double strength;               /* < 0 = model default (control_strength, 1.0) */
+  const float* initial_noise;    /* [n_latent * latent_dim] z_T or NULL (= from the seed) */
+  int initial_noise_size;
+} bpc_generate_params;
+
+/* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control. */
+bpc_generate_params bpc_generate_default_params(void);
+
+/* Generates a motion into the context (replacing its last motion). */
+bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params);
+
+/* Text embedding of `text` into out[text_dim]. */
+bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capacity);
+
+/* ---- outputs of the last motion ----------------------------------------------------------------------- */
+typedef enum bpc_output {
+  BPC_OUTPUT_FEATURES = 0,      /* [T, D] unnormalised features */
+  BPC_OUTPUT_FEATURES_NORM = 1, /* [T, D] normalised features */
+  BPC_OUTPUT_JOINTS = 2,        /* [T, J, 3] joint positions */
+  BPC_OUTPUT_ROTATIONS = 3      /* [T, J, 4] local rotations, quaternions w x y z */
+} bpc_output;
+
+int bpc_motion_frames(const bpc_context* ctx);                     /* T of the last motion, 0 when none */
+size_t bpc_output_size(const bpc_context* ctx, bpc_output which);  /* floats; 0 when no motion */
+bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity);
+
+/* Writes the last motion as BVH / bpc-motion JSON. */
+bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path);
+bpc_status bpc_write_json(const bpc_context* ctx, const char* path);
+
+/* Phase parameters of features [n_frames, D] (normalised when `normalised` != 0, else normalised with the
+ * model's statistics first), or of the context's last motion when features is NULL (n_frames ignored).
+ * out->A..B must each hold bpc_phase_size(model, T) floats. */
+bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, int n_frames, int normalised, bpc_phase* out);
+
+/* A reference motion from a BVH file: unnormalised features [T, D] at the model's fps (T = BVH frames at the
+ * model's fps - 1). With out == NULL only *n_frames is set (size query). */
+bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float* out, size_t capacity, int* n_frames);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BPC_BPC_H */

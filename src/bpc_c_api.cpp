@@ -1,0 +1,426 @@
+// src/bpc_c_api.cpp - the C API (include/bpc/bpc.h) over bpc::Model / bpc::Context (include/bpc/pipeline.hpp).
+// Every entry point catches every exception and turns it into a status + thread-local message.
+#include "bpc/bpc.h"
+
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "bpc/pipeline.hpp"
+
+struct bpc_model {
+  bpc::Model model;
+};
+struct bpc_context {
+  const bpc_model* owner;
+  bpc::Context ctx;
+  bpc::GenerateParams params;  // reused: its Mats keep their storage between calls
+};
+
+namespace {
+
+thread_local std::string g_error;
+
+bpc_status set_error(bpc_status s, const std::string& msg) {
+  g_error = msg;
+  return s;
+}
+
+// Runs f() (which returns a status or throws); bpc::Error maps to `on_error`.
+template <class F>
+bpc_status guarded(bpc_status on_error, F&& f) {
+  try {
+    return f();
+  } catch (const bpc::Error& e) {
+    return set_error(on_error, e.what());
+  } catch (const std::bad_alloc&) {
+    return set_error(BPC_ERR_OUT_OF_MEMORY, "out of memory");
+  } catch (const std::exception& e) {
+    return set_error(BPC_ERR_INTERNAL, std::string("internal error: ") + e.what());
+  } catch (...) {
+    return set_error(BPC_ERR_INTERNAL, "internal error: unknown exception");
+  }
+}
+
+#define BPC_REQUIRE(ptr, fn, name)                                                            \
+  do {                                                                                        \
+    if (!(ptr)) return set_error(BPC_ERR_INVALID_ARGUMENT, std::string(fn) + ": " name " is NULL"); \
+  } while (0)
+
+bpc::SamplerKind to_kind(bpc_sampler s) {
+  switch (s) {
+    case BPC_SAMPLER_LCM: return bpc::SamplerKind::LCM;
+    case BPC_SAMPLER_DDIM: return bpc::SamplerKind::DDIM;
+    case BPC_SAMPLER_FLOW: return bpc::SamplerKind::Flow;
+  }
+  bpc::fail("unknown sampler ", static_cast<int>(s), " (BPC_SAMPLER_LCM, BPC_SAMPLER_DDIM or BPC_SAMPLER_FLOW)");
+}
+
+// A caller's phase struct -> PhaseParams (copies), with checks.
+bpc::phase::PhaseParams phase_from_c(const bpc::Model& m, const bpc_phase* p, const char* fn) {
+  BPC_CHECK(p->A && p->F && p->S && p->B, fn, ": a phase parameter buffer (A, F, S or B) is NULL");
+  BPC_CHECK(p->n_frames >= 1 && p->n_frames <= 100000, fn, ": phase n_frames ", p->n_frames, " is out of range");
+  BPC_CHECK(p->n_parts == m.phase_parts() && p->n_channels == m.phase_channels(), fn, ": phase has ", p->n_parts,
+            " parts x ", p->n_channels, " channels, the model ", m.phase_parts(), " x ", m.phase_channels());
+  bpc::phase::PhaseParams out(p->n_frames, p->n_parts, p->n_channels);
+  const size_t n = static_cast<size_t>(out.A.size());
+  std::memcpy(out.A.data(), p->A, n * sizeof(float));
+  std::memcpy(out.F.data(), p->F, n * sizeof(float));
+  std::memcpy(out.S.data(), p->S, n * sizeof(float));
+  std::memcpy(out.B.data(), p->B, n * sizeof(float));
+  return out;
+}
+
+void phase_to_c(const bpc::phase::PhaseParams& p, bpc_phase* out, const char* fn) {
+  BPC_CHECK(out->A && out->F && out->S && out->B, fn, ": an output phase buffer (A, F, S or B) is NULL");
+  const size_t n = static_cast<size_t>(p.A.size());
+  std::memcpy(out->A, p.A.data(), n * sizeof(float));
+  std::memcpy(out->F, p.F.data(), n * sizeof(float));
+  std::memcpy(out->S, p.S.data(), n * sizeof(float));
+  std::memcpy(out->B, p.B.data(), n * sizeof(float));
+  out->n_frames = p.n_frames();
+  out->n_parts = p.n_parts;
+  out->n_channels = p.n_channels;
+}
+
+std::vector<bpc::phase::PhaseEdit> edits_from_c(const bpc::Model& m, const char* const* edits, int n_edits,
+                                                 const bpc_edit* structs, int n_structs, const char* fn) {
+  BPC_CHECK(n_edits >= 0 && n_structs >= 0, fn, ": negative edit count");
+  BPC_CHECK(n_edits == 0 || edits, fn, ": edits is NULL but n_edits is ", n_edits);
+  BPC_CHECK(n_structs == 0 || structs, fn, ": edit_structs is NULL but n_structs is ", n_structs);
+  std::vector<bpc::phase::PhaseEdit> out;
+  for (int i = 0; i < n_edits; ++i) {
+    BPC_CHECK(edits[i], fn, ": edit string ", i, " is NULL");
+    out.push_back(bpc::phase::parse_edit(edits[i], m.body_parts()));
+  }
+  for (int i = 0; i < n_structs; ++i) {
+    const bpc_edit& s = structs[i];
+    BPC_CHECK(s.part, fn, ": edit struct ", i, ": part is NULL");
+    bpc::phase::PhaseEdit e;
+    e.part = s.part;
+    m.body_parts().resolve(e.part);  // "unknown body part 'x' (known: ...)"
+    e.kind = s.kind;
+    if (s.channel >= 0) e.channel = s.channel;
+    BPC_CHECK(s.channel >= -1, fn, ": edit struct ", i, ": channel ", s.channel, " (use -1 for all channels)");
+    e.value = s.value;
+    if (s.end >= 0) {
+      e.start = s.start;
+      e.end = s.end;
+    }
+    e.blend = s.blend;
+    out.push_back(e);
+  }
+  return out;
+}
+
+size_t output_size(const bpc_context* ctx, bpc_output which) {
+  if (!ctx || !ctx->ctx.has_last()) return 0;
+  const auto& m = ctx->ctx.last();
+  const size_t T = static_cast<size_t>(m.n_frames());
+  const size_t J = static_cast<size_t>(ctx->owner->model.n_joints()), D = static_cast<size_t>(ctx->owner->model.n_features());
+  switch (which) {
+    case BPC_OUTPUT_FEATURES:
+    case BPC_OUTPUT_FEATURES_NORM: return T * D;
+    case BPC_OUTPUT_JOINTS: return T * J * 3;
+    case BPC_OUTPUT_ROTATIONS: return T * J * 4;
+  }
+  return 0;
+}
+
+}  // namespace
+
+extern "C" {
+
+const char* bpc_version(void) { return bpc::version(); }
+const char* bpc_last_error(void) { return g_error.c_str(); }
+
+const char* bpc_status_name(bpc_status s) {
+  switch (s) {
+    case BPC_OK: return "BPC_OK";
+    case BPC_ERR_INVALID_ARGUMENT: return "BPC_ERR_INVALID_ARGUMENT";
+    case BPC_ERR_MODEL: return "BPC_ERR_MODEL";
+    case BPC_ERR_IO: return "BPC_ERR_IO";
+    case BPC_ERR_UNSUPPORTED: return "BPC_ERR_UNSUPPORTED";
+    case BPC_ERR_BUFFER_TOO_SMALL: return "BPC_ERR_BUFFER_TOO_SMALL";
+    case BPC_ERR_NO_MOTION: return "BPC_ERR_NO_MOTION";
+    case BPC_ERR_OUT_OF_MEMORY: return "BPC_ERR_OUT_OF_MEMORY";
+    case BPC_ERR_INTERNAL: return "BPC_ERR_INTERNAL";
+  }
+  return "BPC_ERR_UNKNOWN";
+}
+
+bpc_status bpc_model_load(const char* dir, bpc_model** out) {
+  BPC_REQUIRE(out, "bpc_model_load", "out");
+  *out = nullptr;
+  BPC_REQUIRE(dir, "bpc_model_load", "dir");
+  return guarded(BPC_ERR_MODEL, [&] {
+    *out = new bpc_model{bpc::Model::load(dir)};
+    return BPC_OK;
+  });
+}
+
+void bpc_model_free(bpc_model* model) { delete model; }
+
+bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info) {
+  BPC_REQUIRE(model, "bpc_model_get_info", "model");
+  BPC_REQUIRE(info, "bpc_model_get_info", "info");
+  return guarded(BPC_ERR_INTERNAL, [&] {
+    const bpc::Model& m = model->model;
+    bpc_model_info i;
+    std::memset(&i, 0, sizeof i);
+    i.name = m.name().c_str();
+    i.format_version = m.format_version();
+    i.max_frames = m.max_frames();
+    i.n_features = m.n_features();
+    i.n_joints = m.n_joints();
+    i.text_dim = m.text_dim();
+    i.max_words = m.max_words();
+    i.n_latent = m.n_latent();
+    i.latent_dim = m.latent_dim();
+    i.fps = m.fps();
+    i.has_lcm = m.has_sampler(bpc::SamplerKind::LCM);
+    i.has_ddim = m.has_sampler(bpc::SamplerKind::DDIM);
+    i.has_flow = m.has_sampler(bpc::SamplerKind::Flow);
+    i.has_control_lcm = m.has_control(bpc::SamplerKind::LCM);
+    i.has_control_flow = m.has_control(bpc::SamplerKind::Flow);
+    i.has_phase_extractor = m.has_phase_extractor();
+    i.phase_parts = m.phase_parts();
+    i.phase_channels = m.phase_channels();
+    i.phase_with_offset = m.phase_with_offset();
+    i.manifold_width = m.manifold_width();
+    i.n_components = static_cast<int>(m.components().size());
+    *info = i;
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_context_create(const bpc_model* model, bpc_context** out) {
+  BPC_REQUIRE(out, "bpc_context_create", "out");
+  *out = nullptr;
+  BPC_REQUIRE(model, "bpc_context_create", "model");
+  return guarded(BPC_ERR_INTERNAL, [&] {
+    *out = new bpc_context{model, bpc::Context(model->model), bpc::GenerateParams{}};
+    return BPC_OK;
+  });
+}
+
+void bpc_context_free(bpc_context* ctx) { delete ctx; }
+
+size_t bpc_phase_size(const bpc_model* model, int n_frames) {
+  if (!model || n_frames < 1) return 0;
+  return static_cast<size_t>(n_frames) * static_cast<size_t>(model->model.phase_parts()) *
+         static_cast<size_t>(model->model.phase_channels());
+}
+
+bpc_status bpc_apply_edits(const bpc_model* model, const bpc_phase* params, const char* const* edits, int n_edits,
+                           const bpc_edit* edit_structs, int n_structs, bpc_phase* out_params, float* manifold,
+                           size_t manifold_capacity) {
+  BPC_REQUIRE(model, "bpc_apply_edits", "model");
+  BPC_REQUIRE(params, "bpc_apply_edits", "params");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::Model& m = model->model;
+    if (m.phase_channels() == 0) return set_error(BPC_ERR_UNSUPPORTED, "bpc_apply_edits: the model has no phase model");
+    const auto p = phase_from_c(m, params, "bpc_apply_edits");
+    const auto ed = m.edit_params(p, edits_from_c(m, edits, n_edits, edit_structs, n_structs, "bpc_apply_edits"));
+    if (manifold) {
+      const bpc::Mat man = m.manifold(ed);
+      if (manifold_capacity < static_cast<size_t>(man.size()))
+        return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_apply_edits: the manifold needs " + std::to_string(man.size()) +
+                                                       " floats, capacity is " + std::to_string(manifold_capacity));
+      std::memcpy(manifold, man.data(), sizeof(float) * static_cast<size_t>(man.size()));
+    }
+    if (out_params) phase_to_c(ed, out_params, "bpc_apply_edits");
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* params, float* manifold, size_t capacity) {
+  BPC_REQUIRE(manifold, "bpc_phase_manifold", "manifold");
+  return bpc_apply_edits(model, params, nullptr, 0, nullptr, 0, nullptr, manifold, capacity);
+}
+
+bpc_generate_params bpc_generate_default_params(void) {
+  bpc_generate_params p;
+  std::memset(&p, 0, sizeof p);
+  p.n_frames = 120;
+  p.seed = 0;
+  p.sampler = BPC_SAMPLER_LCM;
+  p.steps = 0;
+  p.guidance = -1.0;
+  p.strength = -1.0;
+  return p;
+}
+
+bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
+  BPC_REQUIRE(ctx, "bpc_generate", "ctx");
+  BPC_REQUIRE(params, "bpc_generate", "params");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::Model& m = ctx->owner->model;
+    const bpc_generate_params& c = *params;
+    bpc::GenerateParams& p = ctx->params;
+    if (!c.text_embedding && !c.text)
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: neither text nor text_embedding given (both NULL)");
+    p.sampler = to_kind(c.sampler);
+    if (!m.has_sampler(p.sampler))
+      return set_error(BPC_ERR_UNSUPPORTED, std::string("bpc_generate: the model has no ") +
+                                                bpc::sampler_kind_name(p.sampler) + " sampler");
+    p.n_frames = c.n_frames;
+    p.seed = c.seed;
+    if (c.steps < 0) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: steps must be >= 0 (0 = default)");
+    p.steps = c.steps;
+    if (std::isnan(c.guidance)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: guidance is NaN");
+    p.guidance = c.guidance < 0 ? std::nullopt : std::optional<double>(c.guidance);
+    if (std::isnan(c.strength)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: strength is NaN");
+    p.strength = c.strength < 0 ? std::nullopt : std::optional<double>(c.strength);
+    if (c.text_embedding) {
+      if (c.text_embedding_size != m.text_dim())
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: text_embedding_size is " +
+                                                       std::to_string(c.text_embedding_size) + ", the model takes " +
+                                                       std::to_string(m.text_dim()));
+      p.embedding.resize(1, m.text_dim());
+      std::memcpy(p.embedding.data(), c.text_embedding, sizeof(float) * static_cast<size_t>(m.text_dim()));
+      p.text.clear();
+    } else {
+      p.embedding.resize(0, 0);
+      p.text = c.text;
+    }
+    if (c.initial_noise) {
+      const int n = m.n_latent() * m.latent_dim();
+      if (c.initial_noise_size != n)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: initial_noise_size is " +
+                                                       std::to_string(c.initial_noise_size) + ", the latent has " +
+                                                       std::to_string(n) + " values");
+      p.initial_noise.resize(m.n_latent(), m.latent_dim());
+      std::memcpy(p.initial_noise.data(), c.initial_noise, sizeof(float) * static_cast<size_t>(n));
+    } else {
+      p.initial_noise.resize(0, 0);
+    }
+    if (c.control_manifold || c.control_phase) {
+      if (!m.has_control(p.sampler))
+        return set_error(BPC_ERR_UNSUPPORTED, std::string("bpc_generate: the model has no Phase ControlNet for the ") +
+                                                  bpc::sampler_kind_name(p.sampler) + " sampler");
+    }
+    if (c.control_manifold) {
+      if (c.control_frames < 1 || c.control_width < 1)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: control_frames and control_width must be positive");
+      p.control.resize(c.control_frames, c.control_width);
+      std::memcpy(p.control.data(), c.control_manifold, sizeof(float) * static_cast<size_t>(p.control.size()));
+    } else if (c.control_phase) {
+      const auto ph = phase_from_c(m, c.control_phase, "bpc_generate");
+      p.control = m.manifold(m.edit_params(ph, edits_from_c(m, c.edits, c.n_edits, nullptr, 0, "bpc_generate")));
+    } else {
+      if (c.n_edits > 0)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: edits given without a control_phase to apply them to");
+      p.control.resize(0, 0);
+    }
+    ctx->ctx.generate(p);
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capacity) {
+  BPC_REQUIRE(ctx, "bpc_embed", "ctx");
+  BPC_REQUIRE(text, "bpc_embed", "text");
+  BPC_REQUIRE(out, "bpc_embed", "out");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::Mat e = ctx->ctx.embed(text);
+    if (capacity < static_cast<size_t>(e.size()))
+      return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_embed: the embedding needs " + std::to_string(e.size()) +
+                                                     " floats, capacity is " + std::to_string(capacity));
+    std::memcpy(out, e.data(), sizeof(float) * static_cast<size_t>(e.size()));
+    return BPC_OK;
+  });
+}
+
+int bpc_motion_frames(const bpc_context* ctx) { return ctx && ctx->ctx.has_last() ? ctx->ctx.last().n_frames() : 0; }
+
+size_t bpc_output_size(const bpc_context* ctx, bpc_output which) { return output_size(ctx, which); }
+
+bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity) {
+  BPC_REQUIRE(ctx, "bpc_get_output", "ctx");
+  BPC_REQUIRE(out, "bpc_get_output", "out");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_get_output: no motion generated yet");
+  const auto& m = ctx->ctx.last();
+  const bpc::Mat* src = nullptr;
+  switch (which) {
+    case BPC_OUTPUT_FEATURES: src = &m.features; break;
+    case BPC_OUTPUT_FEATURES_NORM: src = &m.features_norm; break;
+    case BPC_OUTPUT_JOINTS: src = &m.positions; break;
+    case BPC_OUTPUT_ROTATIONS: src = &m.rotations; break;
+    default: return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_get_output: unknown output " + std::to_string(int(which)));
+  }
+  const size_t n = output_size(ctx, which);
+  if (capacity < n)
+    return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_get_output: the output needs " + std::to_string(n) +
+                                                   " floats, capacity is " + std::to_string(capacity));
+  if (static_cast<size_t>(src->size()) != n) return set_error(BPC_ERR_INTERNAL, "bpc_get_output: output not computed");
+  std::memcpy(out, src->data(), sizeof(float) * n);
+  return BPC_OK;
+}
+
+bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path) {
+  BPC_REQUIRE(ctx, "bpc_write_bvh", "ctx");
+  BPC_REQUIRE(path, "bpc_write_bvh", "path");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_bvh: no motion generated yet");
+  return guarded(BPC_ERR_IO, [&] {
+    ctx->owner->model.write_bvh(path, ctx->ctx.last());
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_write_json(const bpc_context* ctx, const char* path) {
+  BPC_REQUIRE(ctx, "bpc_write_json", "ctx");
+  BPC_REQUIRE(path, "bpc_write_json", "path");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_json: no motion generated yet");
+  return guarded(BPC_ERR_IO, [&] {
+    ctx->owner->model.write_json(path, ctx->ctx.last());
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, int n_frames, int normalised, bpc_phase* out) {
+  BPC_REQUIRE(ctx, "bpc_extract_phase", "ctx");
+  BPC_REQUIRE(out, "bpc_extract_phase", "out");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::Model& m = ctx->owner->model;
+    if (!m.has_phase_extractor())
+      return set_error(BPC_ERR_UNSUPPORTED, "bpc_extract_phase: the model has no phase extractor");
+    bpc::phase::PhaseParams p;
+    if (!features) {
+      if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_extract_phase: no motion generated yet");
+      p = ctx->ctx.extract_phase();
+    } else {
+      if (n_frames < 1) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_extract_phase: n_frames must be >= 1");
+      const bpc::ConstMatMap f(features, n_frames, m.n_features());
+      if (normalised) {
+        p = ctx->ctx.extract_phase(f);
+      } else {
+        if (!f.allFinite()) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_extract_phase: the features contain NaN or infinity");
+        p = ctx->ctx.extract_phase(m.normalise(f));
+      }
+    }
+    phase_to_c(p, out, "bpc_extract_phase");
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float* out, size_t capacity, int* n_frames) {
+  BPC_REQUIRE(model, "bpc_load_bvh_features", "model");
+  BPC_REQUIRE(path, "bpc_load_bvh_features", "path");
+  BPC_REQUIRE(n_frames, "bpc_load_bvh_features", "n_frames");
+  return guarded(BPC_ERR_IO, [&] {
+    const bpc::Mat f = model->model.load_bvh_features(path);
+    *n_frames = static_cast<int>(f.rows());
+    if (!out) return BPC_OK;
+    if (capacity < static_cast<size_t>(f.size()))
+      return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_load_bvh_features: the features need " + std::to_string(f.size()) +
+                                                     " floats, capacity is " + std::to_string(capacity));
+    std::memcpy(out, f.data(), sizeof(float) * static_cast<size_t>(f.size()));
+    return BPC_OK;
+  });
+}
+
+}  // extern "C"

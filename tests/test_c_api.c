@@ -1,0 +1,245 @@
+/* tests/test_c_api.c - the C API (include/bpc/bpc.h) from C99: compiled with -std=c99 -Wall -Wextra -pedantic,
+ * linked against the library, run by ctest on data/test_model. Exit status 0 = every check passed. */
+#include "bpc/bpc.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef BPC_DATA_DIR
+#define BPC_DATA_DIR "data"
+#endif
+
+static int g_failures = 0;
+
+#define CHECK(cond)                                                                  \
+  do {                                                                               \
+    if (!(cond)) {                                                                   \
+      fprintf(stderr, "%s:%d: CHECK failed: %s (last error: %s)\n", __FILE__, __LINE__, #cond, bpc_last_error()); \
+      ++g_failures;                                                                  \
+    }                                                                                \
+  } while (0)
+
+/* Expects status `want` and a last-error message containing `part`. */
+static void expect_status(bpc_status got, bpc_status want, const char* part, int line) {
+  if (got != want) {
+    fprintf(stderr, "line %d: expected %s, got %s (%s)\n", line, bpc_status_name(want), bpc_status_name(got),
+            bpc_last_error());
+    ++g_failures;
+  } else if (part && !strstr(bpc_last_error(), part)) {
+    fprintf(stderr, "line %d: message '%s' lacks '%s'\n", line, bpc_last_error(), part);
+    ++g_failures;
+  }
+}
+#define EXPECT_STATUS(call, want, part) expect_status((call), (want), (part), __LINE__)
+
+int main(void) {
+  bpc_model* model = NULL;
+  bpc_context* ctx = NULL;
+  bpc_model_info info;
+  bpc_generate_params p;
+  bpc_phase ph, edited;
+  float *feats, *joints, *emb, *A, *F, *S, *B, *A2, *F2, *S2, *B2, *manifold;
+  size_t nph, nman;
+  const char* edits[3];
+  bpc_edit es;
+  int frames = 16, n_ref = 0;
+  char bvh_path[512];
+
+  printf("bpc %s\n", bpc_version());
+  CHECK(strcmp(bpc_version(), "0.1.0") == 0);
+
+  /* NULL arguments and bad directories are errors, never crashes. */
+  EXPECT_STATUS(bpc_model_load(NULL, &model), BPC_ERR_INVALID_ARGUMENT, "dir is NULL");
+  EXPECT_STATUS(bpc_model_load(BPC_DATA_DIR "/test_model", NULL), BPC_ERR_INVALID_ARGUMENT, "out is NULL");
+  EXPECT_STATUS(bpc_model_load("/nonexistent/model", &model), BPC_ERR_MODEL, "no model.json");
+  CHECK(model == NULL);
+  EXPECT_STATUS(bpc_context_create(NULL, &ctx), BPC_ERR_INVALID_ARGUMENT, "model is NULL");
+  EXPECT_STATUS(bpc_generate(NULL, NULL), BPC_ERR_INVALID_ARGUMENT, "ctx is NULL");
+  EXPECT_STATUS(bpc_model_get_info(NULL, &info), BPC_ERR_INVALID_ARGUMENT, NULL);
+  bpc_model_free(NULL);
+  bpc_context_free(NULL);
+
+  EXPECT_STATUS(bpc_model_load(BPC_DATA_DIR "/test_model", &model), BPC_OK, NULL);
+  if (!model) return 1;
+  EXPECT_STATUS(bpc_model_get_info(model, &info), BPC_OK, NULL);
+  printf("model %s: %d features, %d joints, max %d frames, manifold %d\n", info.name, info.n_features, info.n_joints,
+         info.max_frames, info.manifold_width);
+  CHECK(info.n_features == 257 && info.n_joints == 21 && info.max_frames == 64);
+  CHECK(info.has_lcm && info.has_ddim && info.has_flow && info.has_control_lcm && info.has_control_flow);
+  CHECK(info.has_phase_extractor && info.phase_parts == 5 && info.phase_channels == 2 && info.manifold_width == 20);
+  EXPECT_STATUS(bpc_context_create(model, NULL), BPC_ERR_INVALID_ARGUMENT, "out is NULL");
+  EXPECT_STATUS(bpc_context_create(model, &ctx), BPC_OK, NULL);
+  if (!ctx) return 1;
+
+  /* No motion yet. */
+  CHECK(bpc_motion_frames(ctx) == 0);
+  CHECK(bpc_output_size(ctx, BPC_OUTPUT_FEATURES) == 0);
+  EXPECT_STATUS(bpc_write_bvh(ctx, "/tmp/x.bvh"), BPC_ERR_NO_MOTION, "no motion");
+
+  /* Generate. */
+  p = bpc_generate_default_params();
+  CHECK(p.n_frames == 120 && p.sampler == BPC_SAMPLER_LCM && p.steps == 0 && p.control_manifold == NULL);
+  p.text = "a person waves with the right hand";
+  p.n_frames = frames;
+  p.seed = 11;
+  p.steps = 2;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+  CHECK(bpc_motion_frames(ctx) == frames);
+  CHECK(bpc_output_size(ctx, BPC_OUTPUT_FEATURES) == (size_t)frames * 257);
+  CHECK(bpc_output_size(ctx, BPC_OUTPUT_JOINTS) == (size_t)frames * 21 * 3);
+  CHECK(bpc_output_size(ctx, BPC_OUTPUT_ROTATIONS) == (size_t)frames * 21 * 4);
+  feats = (float*)malloc(sizeof(float) * bpc_output_size(ctx, BPC_OUTPUT_FEATURES_NORM));
+  joints = (float*)malloc(sizeof(float) * bpc_output_size(ctx, BPC_OUTPUT_JOINTS));
+  EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES_NORM, feats, bpc_output_size(ctx, BPC_OUTPUT_FEATURES_NORM)),
+                BPC_OK, NULL);
+  EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_JOINTS, joints, 10), BPC_ERR_BUFFER_TOO_SMALL, "capacity is 10");
+  EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_JOINTS, NULL, 10), BPC_ERR_INVALID_ARGUMENT, "out is NULL");
+  EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_JOINTS, joints, bpc_output_size(ctx, BPC_OUTPUT_JOINTS)), BPC_OK, NULL);
+  CHECK(isfinite(joints[0]) && isfinite(feats[257 * frames - 1]));
+
+  /* Phase, edits (strings and a struct), controlled generation. */
+  nph = bpc_phase_size(model, frames);
+  CHECK(nph == (size_t)frames * 10);
+  A = (float*)calloc(nph, sizeof(float)); F = (float*)calloc(nph, sizeof(float));
+  S = (float*)calloc(nph, sizeof(float)); B = (float*)calloc(nph, sizeof(float));
+  A2 = (float*)calloc(nph, sizeof(float)); F2 = (float*)calloc(nph, sizeof(float));
+  S2 = (float*)calloc(nph, sizeof(float)); B2 = (float*)calloc(nph, sizeof(float));
+  ph.A = A; ph.F = F; ph.S = S; ph.B = B;
+  edited.A = A2; edited.F = F2; edited.S = S2; edited.B = B2;
+  EXPECT_STATUS(bpc_extract_phase(ctx, NULL, 0, 1, &ph), BPC_OK, NULL);
+  CHECK(ph.n_frames == frames && ph.n_parts == 5 && ph.n_channels == 2);
+  /* From given (normalised) features: the same numbers. */
+  EXPECT_STATUS(bpc_extract_phase(ctx, feats, frames, 1, &edited), BPC_OK, NULL);
+  CHECK(memcmp(A, A2, nph * sizeof(float)) == 0);
+  edits[0] = "right_arm.A*=1.5";
+  edits[1] = "legs.F*=0.5";
+  edits[2] = "right_arm.S+=0.125";
+  nman = (size_t)frames * info.manifold_width;
+  manifold = (float*)malloc(sizeof(float) * nman);
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 3, NULL, 0, &edited, manifold, nman), BPC_OK, NULL);
+  CHECK(fabsf(A2[1 * 2 + 0] - 1.5f * A[1 * 2 + 0]) <= 1e-5f * (1 + fabsf(A[2]))); /* right_up = part 1 */
+  CHECK(A2[0] == A[0]);
+  es.part = "right_arm"; es.kind = 'A'; es.channel = 0; es.value = 2.0; es.start = 0; es.end = -1; es.blend = 0;
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, NULL, 0, &es, 1, &edited, NULL, 0), BPC_OK, NULL);
+  CHECK(fabsf(A2[2] - 2.0f * A[2]) <= 1e-5f * (1 + fabsf(A[2])) && A2[3] == A[3]);
+  p.control_manifold = manifold;
+  p.control_frames = frames;
+  p.control_width = info.manifold_width;
+  p.strength = 1.0;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+  /* The same through control_phase + edits. */
+  {
+    float* f1 = (float*)malloc(sizeof(float) * 257 * frames);
+    float* f2 = (float*)malloc(sizeof(float) * 257 * frames);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES, f1, 257 * frames), BPC_OK, NULL);
+    p.control_manifold = NULL;
+    p.control_phase = &ph;
+    p.edits = edits;
+    p.n_edits = 3;
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES, f2, 257 * frames), BPC_OK, NULL);
+    CHECK(memcmp(f1, f2, sizeof(float) * 257 * frames) == 0);
+    free(f1);
+    free(f2);
+  }
+  snprintf(bvh_path, sizeof bvh_path, "%s", "test_c_api_out.bvh");
+  EXPECT_STATUS(bpc_write_bvh(ctx, bvh_path), BPC_OK, NULL);
+  EXPECT_STATUS(bpc_write_json(ctx, "test_c_api_out.json"), BPC_OK, NULL);
+  EXPECT_STATUS(bpc_write_bvh(ctx, "/nonexistent/dir/x.bvh"), BPC_ERR_IO, "cannot open");
+  EXPECT_STATUS(bpc_load_bvh_features(model, bvh_path, NULL, 0, &n_ref), BPC_OK, NULL);
+  CHECK(n_ref == frames - 1);
+  EXPECT_STATUS(bpc_load_bvh_features(model, "/nonexistent.bvh", NULL, 0, &n_ref), BPC_ERR_IO, "nonexistent.bvh");
+
+  /* Bad inputs. */
+  p = bpc_generate_default_params();
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "neither text nor text_embedding");
+  p.text = "a person walks";
+  p.n_frames = 0;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "n_frames 0 is outside [1, 64]");
+  p.n_frames = 65;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "n_frames 65 is outside [1, 64]");
+  p.n_frames = 8;
+  p.sampler = (bpc_sampler)7;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "unknown sampler 7");
+  p.sampler = BPC_SAMPLER_LCM;
+  p.guidance = NAN;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "guidance is NaN");
+  p.guidance = -1;
+  emb = (float*)calloc((size_t)info.text_dim, sizeof(float));
+  EXPECT_STATUS(bpc_embed(ctx, "a person walks", emb, (size_t)info.text_dim), BPC_OK, NULL);
+  EXPECT_STATUS(bpc_embed(ctx, "a person walks", emb, 2), BPC_ERR_BUFFER_TOO_SMALL, NULL);
+  p.text = NULL;
+  p.text_embedding = emb;
+  p.text_embedding_size = info.text_dim;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+  emb[1] = NAN;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "text embedding contains NaN");
+  p.text_embedding_size = 3;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "text_embedding_size is 3");
+  p.text_embedding = NULL;
+  p.text = "";
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "no text and no text embedding");
+  p.text = " !! ";
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "has no words");
+  p.text = "a person walks";
+  p.sampler = BPC_SAMPLER_DDIM;
+  p.control_manifold = manifold;
+  p.control_frames = 8;
+  p.control_width = info.manifold_width;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_UNSUPPORTED, "no Phase ControlNet for the ddim sampler");
+  p.sampler = BPC_SAMPLER_LCM;
+  p.control_frames = 9;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "control phase has 9 frames, generating 8");
+  p.control_manifold = NULL;
+  p.n_edits = 1;
+  p.edits = edits;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "edits given without a control_phase");
+  edits[0] = "tail.A*=2";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "unknown body part 'tail'");
+  edits[0] = "right_arm.A+=2";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "A and F are scaled");
+  edits[0] = "right_arm.B+=0.5";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "does not carry B");
+  edits[0] = "right_arm.A*=";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "cannot parse edit");
+  edits[0] = NULL;
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "edit string 0 is NULL");
+  edits[0] = "right_arm.A*=2";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, 3), BPC_ERR_BUFFER_TOO_SMALL, NULL);
+  es.part = "tail";
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, NULL, 0, &es, 1, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "unknown body part 'tail'");
+  es.part = NULL;
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, NULL, 0, &es, 1, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "part is NULL");
+  EXPECT_STATUS(bpc_apply_edits(model, NULL, NULL, 0, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "params is NULL");
+  ph.A = NULL;
+  EXPECT_STATUS(bpc_extract_phase(ctx, NULL, 0, 1, &ph), BPC_ERR_INVALID_ARGUMENT, "is NULL");
+  ph.A = A;
+  feats[5] = NAN;
+  EXPECT_STATUS(bpc_extract_phase(ctx, feats, frames, 1, &ph), BPC_ERR_INVALID_ARGUMENT, "NaN");
+  EXPECT_STATUS(bpc_extract_phase(ctx, feats, frames, 0, &ph), BPC_ERR_INVALID_ARGUMENT, "NaN");
+  EXPECT_STATUS(bpc_extract_phase(ctx, feats, 0, 1, &ph), BPC_ERR_INVALID_ARGUMENT, "n_frames must be >= 1");
+  CHECK(strlen(bpc_last_error()) > 0);
+
+  free(feats); free(joints); free(emb); free(manifold);
+  free(A); free(F); free(S); free(B); free(A2); free(F2); free(S2); free(B2);
+  bpc_context_free(ctx);
+  bpc_model_free(model);
+  remove("test_c_api_out.bvh");
+  remove("test_c_api_out.json");
+  if (g_failures) {
+    fprintf(stderr, "%d check(s) failed\n", g_failures);
+    return 1;
+  }
+  printf("all C API checks passed\n");
+  return 0;
+}

@@ -1,0 +1,377 @@
+// tools/cli/bpc_main.cpp - the `bpc` command-line program (docs/api.md, "Command line").
+//
+//   bpc generate --text "a person waves with the right hand" --frames 120 --seed 7 --out wave.bvh
+//   bpc generate --text "..." --control ref.bvh --edit right_arm.A*=1.5 --edit legs.F*=0.5 --out edited.bvh
+//   bpc phase ref.bvh [--json]
+//   bpc inspect [MODEL_DIR]
+//
+// Model directory: --model DIR, else $BPC_MODEL, else the compile-time BPC_DEFAULT_MODEL_DIR (data/model).
+// Exit status: 0 success, 1 runtime error (bad file, model, input the model refuses), 2 usage error.
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <string>
+#include <system_error>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bpc/pipeline.hpp"
+#include "bpc/skeleton/skeleton.hpp"
+
+#ifndef BPC_DEFAULT_MODEL_DIR
+#define BPC_DEFAULT_MODEL_DIR "data/model"
+#endif
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const char* kUsage =
+    "usage: bpc <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  generate --text TEXT [--frames N] [--seed N] [--sampler lcm|ddim|flow] [--steps N] [--guidance X]\n"
+    "           [--control REF.bvh] [--edit EDIT]... [--strength X] [--out OUT.bvh] [--json OUT.json]\n"
+    "           Generates a motion (at least one of --out / --json). With --control, the phase of the reference\n"
+    "           BVH (edited by each --edit) controls the generation and --frames defaults to its length; with\n"
+    "           --edit alone, the edits apply to the phase of the motion generated from the same text and seed.\n"
+    "           EDIT: part.K[.channel](*=|+=)value[@start:end[:blend]], K in A F (scale, *=) or S B (shift, +=);\n"
+    "           parts: left_up right_up left_low right_low trunk, left_arm right_arm left_leg right_leg, arms legs all.\n"
+    "  phase REF.bvh [--json]\n"
+    "           Prints the phase parameters A F S B of each body part (means over frames; --json: every frame).\n"
+    "  inspect [MODEL_DIR]\n"
+    "           Lists the model's components, sizes, tensor and parameter counts.\n"
+    "  version  Prints the library version.\n"
+    "\n"
+    "common options:\n"
+    "  --model DIR   model directory (default: $BPC_MODEL, else " BPC_DEFAULT_MODEL_DIR ")\n"
+    "  -h, --help    this help\n";
+
+/// A usage error (exit status 2).
+struct UsageError {
+  std::string msg;
+};
+
+[[noreturn]] void usage_error(const std::string& msg) { throw UsageError{msg}; }
+
+struct Args {
+  std::string command;
+  std::vector<std::string> positional;
+  std::map<std::string, std::string> single;  // --flag value
+  std::vector<std::string> edits;
+  bool json_flag = false;  // phase --json
+};
+
+// Flags that take a value, per command; "--json" takes a value for generate only.
+bool takes_value(const std::string& cmd, const std::string& flag) {
+  static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
+                                               "--control", "--edit", "--strength", "--out", "--json", "--model"};
+  if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
+  return flag == "--model";
+}
+bool known_switch(const std::string& cmd, const std::string& flag) { return cmd == "phase" && flag == "--json"; }
+
+Args parse_args(int argc, char** argv) {
+  Args a;
+  if (argc < 2) usage_error("no command given");
+  a.command = argv[1];
+  if (a.command != "generate" && a.command != "phase" && a.command != "inspect" && a.command != "version")
+    usage_error("unknown command '" + a.command + "' (generate, phase, inspect, version)");
+  for (int i = 2; i < argc; ++i) {
+    const std::string s = argv[i];
+    if (s.size() >= 2 && s[0] == '-' && s[1] == '-') {
+      if (takes_value(a.command, s)) {
+        if (i + 1 >= argc) usage_error("missing value for " + s);
+        const std::string v = argv[++i];
+        if (s == "--edit") {
+          a.edits.push_back(v);
+        } else {
+          if (a.single.count(s)) usage_error(s + " given twice");
+          a.single[s] = v;
+        }
+      } else if (known_switch(a.command, s)) {
+        a.json_flag = true;
+      } else {
+        usage_error("unknown option '" + s + "' for 'bpc " + a.command + "'");
+      }
+    } else if (s.size() >= 2 && s[0] == '-' && !(s[1] >= '0' && s[1] <= '9')) {
+      usage_error("unknown option '" + s + "' for 'bpc " + a.command + "'");
+    } else {
+      a.positional.push_back(s);
+    }
+  }
+  return a;
+}
+
+long long parse_int(const std::string& flag, const std::string& v, long long lo, long long hi) {
+  long long x = 0;
+  const char* b = v.data();
+  const char* e = v.data() + v.size();
+  if (b != e && *b == '+') ++b;
+  auto r = std::from_chars(b, e, x);
+  if (v.empty() || r.ec != std::errc() || r.ptr != e) usage_error("bad number for " + flag + ": '" + v + "' (expected an integer)");
+  if (x < lo || x > hi)
+    usage_error(flag + " " + v + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return x;
+}
+
+std::uint64_t parse_seed(const std::string& v) {
+  std::uint64_t x = 0;
+  auto r = std::from_chars(v.data(), v.data() + v.size(), x);
+  if (v.empty() || r.ec != std::errc() || r.ptr != v.data() + v.size())
+    usage_error("bad number for --seed: '" + v + "' (expected an integer in [0, 2^64))");
+  return x;
+}
+
+double parse_double(const std::string& flag, const std::string& v) {
+  char* end = nullptr;
+  const double x = std::strtod(v.c_str(), &end);
+  if (v.empty() || end != v.c_str() + v.size() || !std::isfinite(x))
+    usage_error("bad number for " + flag + ": '" + v + "' (expected a finite number)");
+  return x;
+}
+
+std::string model_dir(const Args& a) {
+  if (a.single.count("--model")) return a.single.at("--model");
+  if (const char* env = std::getenv("BPC_MODEL"); env && *env) return env;
+  const std::string d = BPC_DEFAULT_MODEL_DIR;
+  if (!fs::exists(d))
+    bpc::fail("no model: the default model directory '", d,
+              "' does not exist (pass --model DIR or set BPC_MODEL to an exported model directory)");
+  return d;
+}
+
+bool same_file(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+void require_file(const std::string& path, const char* what) {
+  std::error_code ec;
+  BPC_CHECK(fs::exists(path, ec), what, " '", path, "' not found");
+  BPC_CHECK(!fs::is_directory(path, ec), what, " '", path, "' is a directory, not a file");
+}
+
+// ---- generate ---------------------------------------------------------------------------------------------
+int cmd_generate(const Args& a) {
+  if (!a.positional.empty()) usage_error("unexpected argument '" + a.positional[0] + "' (generate takes options only)");
+  auto get = [&](const char* k) -> const std::string* {
+    auto it = a.single.find(k);
+    return it == a.single.end() ? nullptr : &it->second;
+  };
+  if (!get("--text")) usage_error("generate needs --text TEXT");
+  const std::string* out = get("--out");
+  const std::string* json = get("--json");
+  const std::string* control = get("--control");
+  if (!out && !json) usage_error("generate needs --out OUT.bvh and/or --json OUT.json");
+  if (get("--strength") && !control && a.edits.empty()) usage_error("--strength needs --control or --edit");
+  // Never overwrite an input file.
+  for (const std::string* o : {out, json}) {
+    if (o && control && same_file(*o, *control))
+      bpc::fail("refusing to overwrite the control input '", *control, "' with the output '", *o, "'");
+  }
+  if (out && json && same_file(*out, *json)) usage_error("--out and --json name the same file '" + *out + "'");
+
+  bpc::GenerateParams p;
+  p.text = *get("--text");
+  // Parse every number before loading the model (usage errors first).
+  std::optional<int> frames;
+  if (auto v = get("--frames")) frames = static_cast<int>(parse_int("--frames", *v, -1000000000LL, 1000000000LL));
+  if (auto v = get("--seed")) p.seed = parse_seed(*v);
+  if (auto v = get("--sampler")) {
+    try {
+      p.sampler = bpc::sampler_kind_from_string(*v);
+    } catch (const bpc::Error& e) {
+      usage_error(e.what());
+    }
+  }
+  if (auto v = get("--steps")) p.steps = static_cast<int>(parse_int("--steps", *v, 1, 100000));
+  if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
+  if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
+  std::vector<bpc::phase::PhaseEdit> edits;
+  for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
+  if (control) require_file(*control, "control BVH");
+
+  const bpc::Model model = bpc::Model::load(model_dir(a));
+  bpc::Context ctx(model);
+  std::vector<std::string> unknown;
+  p.embedding = ctx.embed(p.text, &unknown);
+  if (!unknown.empty()) {
+    std::string list;
+    for (const auto& w : unknown) list += (list.empty() ? "" : ", ") + w;
+    std::fprintf(stderr, "warning: unknown words ignored as <unk>: %s\n", list.c_str());
+  }
+  if (control) {
+    const bpc::Mat ref = model.load_bvh_features(*control);
+    const int t_ref = static_cast<int>(ref.rows());
+    if (!frames) {
+      BPC_CHECK(t_ref <= model.max_frames(), "the control reference '", *control, "' has ", t_ref,
+                " frames at ", model.fps(), " fps, the model generates at most ", model.max_frames(),
+                " (trim the reference)");
+      frames = t_ref;
+    }
+    BPC_CHECK(*frames == t_ref, "--frames ", *frames, " differs from the control reference's ", t_ref,
+              " frames (omit --frames to use the reference length)");
+    p.n_frames = *frames;
+    const bpc::phase::PhaseParams ph = ctx.extract_phase(model.normalise(ref));
+    p.control = model.apply_edits(ph, edits);
+  } else {
+    p.n_frames = frames.value_or(120);
+    if (!edits.empty()) {
+      ctx.generate_features(p);  // the unedited motion: its phase is what the edits change
+      const bpc::phase::PhaseParams ph = ctx.extract_phase();
+      p.control = model.apply_edits(ph, edits);
+    }
+  }
+  const bpc::Motion& m = ctx.generate(p);
+  if (out) model.write_bvh(*out, m);
+  if (json) model.write_json(*json, m, 1);
+  std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s\n", m.n_frames(),
+               bpc::sampler_kind_name(p.sampler), model.steps_for(p), model.steps_for(p) == 1 ? "" : "s",
+               static_cast<unsigned long long>(p.seed),
+               p.control.size() ? ", phase control" : "", out ? " -> " : "", out ? out->c_str() : "",
+               json ? " -> " : "", json ? json->c_str() : "");
+  return 0;
+}
+
+// ---- phase ------------------------------------------------------------------------------------------------
+int cmd_phase(const Args& a) {
+  if (a.positional.size() != 1) usage_error("phase needs exactly one BVH file (bpc phase REF.bvh [--json])");
+  const std::string path = a.positional[0];
+  require_file(path, "BVH file");
+  const bpc::Model model = bpc::Model::load(model_dir(a));
+  bpc::Context ctx(model);
+  const bpc::Mat f = model.load_bvh_features(path);
+  const bpc::phase::PhaseParams p = ctx.extract_phase(model.normalise(f));
+  const auto& parts = model.body_parts().parts();
+  const int T = p.n_frames(), K = p.n_channels;
+  const bpc::Mat* mats[4] = {&p.A, &p.F, &p.S, &p.B};
+  const char* names[4] = {"A", "F", "S", "B"};
+  if (a.json_flag) {
+    nlohmann::json j;
+    j["file"] = path;
+    j["n_frames"] = T;
+    j["fps"] = model.fps();
+    j["channels"] = K;
+    j["parts"] = parts;
+    j["units"] = {{"A", "amplitude"}, {"F", "Hz"}, {"S", "cycles"}, {"B", "offset"}};
+    nlohmann::json params = nlohmann::json::object();
+    for (int q = 0; q < p.n_parts; ++q) {
+      nlohmann::json pj = nlohmann::json::object();
+      for (int k4 = 0; k4 < 4; ++k4) {
+        nlohmann::json frames = nlohmann::json::array();
+        for (int t = 0; t < T; ++t) {
+          nlohmann::json row = nlohmann::json::array();
+          for (int k = 0; k < K; ++k) row.push_back((*mats[k4])(t, p.col(q, k)));
+          frames.push_back(row);
+        }
+        pj[names[k4]] = frames;
+      }
+      params[parts[q]] = pj;
+    }
+    j["parameters"] = params;
+    std::cout << j.dump(1) << "\n";
+    return 0;
+  }
+  std::printf("%s: %d frames at %g fps, %d body parts x %d phase channels (means over frames)\n", path.c_str(), T,
+              model.fps(), p.n_parts, K);
+  std::printf("%-10s %3s %10s %10s %10s %10s\n", "part", "ch", "A", "F (Hz)", "S (cyc)", "B");
+  for (int q = 0; q < p.n_parts; ++q)
+    for (int k = 0; k < K; ++k) {
+      double v[4];
+      for (int k4 = 0; k4 < 4; ++k4) v[k4] = mats[k4]->col(p.col(q, k)).cast<double>().mean();
+      std::printf("%-10s %3d %10.4f %10.4f %10.4f %10.4f\n", parts[q].c_str(), k, v[0], v[1], v[2], v[3]);
+    }
+  return 0;
+}
+
+// ---- inspect ----------------------------------------------------------------------------------------------
+nlohmann::json shorten(const nlohmann::json& j) {
+  if (j.is_array() && j.size() > 8) return "[" + std::to_string(j.size()) + " values]";
+  if (j.is_object()) {
+    nlohmann::json o = nlohmann::json::object();
+    for (auto it = j.begin(); it != j.end(); ++it) o[it.key()] = shorten(it.value());
+    return o;
+  }
+  return j;
+}
+
+int cmd_inspect(const Args& a) {
+  if (a.positional.size() > 1) usage_error("inspect takes one model directory");
+  if (!a.positional.empty() && a.single.count("--model")) usage_error("give the model directory once (positional or --model)");
+  const std::string dir = a.positional.empty() ? model_dir(a) : a.positional[0];
+  const bpc::Model m = bpc::Model::load(dir);
+  std::printf("model      %s (%s), format version %d\n", m.name().c_str(), m.dir().c_str(), m.format_version());
+  std::printf("motion     %d features, %d joints, %g fps, 1 to %d frames\n", m.n_features(), m.n_joints(), m.fps(),
+              m.max_frames());
+  std::printf("text       %d-dim embedding, at most %d words\n", m.text_dim(), m.max_words());
+  std::printf("latent     [%d, %d]\n", m.n_latent(), m.latent_dim());
+  std::string samplers;
+  for (bpc::SamplerKind k : {bpc::SamplerKind::LCM, bpc::SamplerKind::DDIM, bpc::SamplerKind::Flow})
+    if (m.has_sampler(k))
+      samplers += std::string(samplers.empty() ? "" : ", ") + bpc::sampler_kind_name(k) +
+                  (m.has_control(k) ? " (+ControlNet)" : "");
+  std::printf("samplers   %s\n", samplers.c_str());
+  if (m.phase_channels())
+    std::printf("phase      %d parts x %d channels, manifold width %d%s%s\n", m.phase_parts(), m.phase_channels(),
+                m.manifold_width(), m.phase_with_offset() ? " (with offsets B)" : "",
+                m.has_phase_extractor() ? "" : " (no extractor)");
+  const auto& d = m.defaults();
+  std::printf("defaults   lcm %d steps w %g, ddim %d steps cfg %g, flow %d steps cfg %g, control strength %g\n",
+              d.lcm_steps, d.lcm_guidance, d.ddim_steps, d.ddim_guidance, d.flow_steps, d.flow_guidance,
+              d.control_strength);
+  std::printf("\n%-18s %-22s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
+  std::int64_t bytes = 0, tensors = 0, params = 0;
+  for (const auto& c : m.components()) {
+    std::printf("%-18s %-22s %10lld %8lld %12lld%s\n", c.name.c_str(), c.file.c_str(), static_cast<long long>(c.bytes),
+                static_cast<long long>(c.tensors), static_cast<long long>(c.parameters), c.used ? "" : "  (unknown, ignored)");
+    bytes += c.bytes, tensors += c.tensors, params += c.parameters;
+  }
+  std::printf("%-18s %-22s %10lld %8lld %12lld\n\n", "total", "", static_cast<long long>(bytes),
+              static_cast<long long>(tensors), static_cast<long long>(params));
+  for (const auto& c : m.components())
+    std::printf("%-18s %s\n", c.name.c_str(), shorten(nlohmann::json::parse(c.config_json)).dump().c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string s = argv[i];
+    if (s == "-h" || s == "--help" || (i == 1 && s == "help")) {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+    if (i == 1 && (s == "--version")) {
+      std::printf("bpc %s\n", bpc::version());
+      return 0;
+    }
+  }
+  try {
+    const Args a = parse_args(argc, argv);
+    if (a.command == "generate") return cmd_generate(a);
+    if (a.command == "phase") return cmd_phase(a);
+    if (a.command == "inspect") return cmd_inspect(a);
+    std::printf("bpc %s\n", bpc::version());
+    return 0;
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "bpc: %s\n(run 'bpc --help' for usage)\n", e.msg.c_str());
+    return 2;
+  } catch (const bpc::Error& e) {
+    std::fprintf(stderr, "bpc: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
+    return 1;
+  }
+}
