@@ -8,10 +8,11 @@
 //
 //   ./build-bench/bench_aits --paper build-bench/paper_model --shipped data/model --threads 1,2 --reps 20
 //
-// Per pipeline / config / thread count: mean, p50, p90 over --reps runs after --warmup runs, heap peak above
-// the baseline during one run and the number of heap allocations per run (a malloc counter compiled into this
-// binary), achieved GFLOP/s (analytic FLOP count of the matrix products from the model's config) against
-// Eigen's sgemm rate measured in the same run. Then one line per row, exactly:
+// Per pipeline / config / thread count: mean, p50, p90 over --reps runs after --warmup runs; from one extra
+// run, the heap peak (model weights + workspaces + temporaries: a malloc counter compiled into this binary),
+// how much of it that run added above the heap in use before it, and its number of heap allocations;
+// achieved GFLOP/s (analytic FLOP count of the matrix products from the model's config) against Eigen's
+// sgemm rate measured in the same run; and the largest difference between thread counts of the output. Then one line per row, exactly:
 //   AITS <pipeline> <config> threads=<n> <ms> ms
 #include <malloc.h>
 #include <sys/resource.h>
@@ -160,33 +161,55 @@ struct Flops {
 };
 
 // ---- sgemm reference rate (Eigen, the pipeline's shapes) -----------------------------------------------------
-double sgemm_rate(int threads, double seconds) {
+// The machine's rate at n threads: n threads each running their own single-threaded Eigen products at the same
+// time (aggregate GFLOP/s; this is how the pipeline uses the cores), best of three shapes. Eigen's own
+// multi-threaded GEMM on one product is printed too, for reference.
+double sgemm_rate(int threads, double seconds, double* eigen_mt) {
   struct S {
     int m, k, n;
   };
   const S shapes[] = {{196, 256, 1024}, {196, 1024, 256}, {256, 256, 768}};
-  Eigen::setNbThreads(threads);
-  double best = 0;
+  double best = 0, best_mt = 0;
   for (const S& s : shapes) {
+    double total = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : total)
+    {
+#ifdef _OPENMP
+      omp_set_num_threads(1);
+#endif
+      bpc::Mat a = bpc::Mat::Random(s.m, s.k), b = bpc::Mat::Random(s.k, s.n), c(s.m, s.n);
+      for (int i = 0; i < 3; ++i) c.noalias() = a * b;
+      long iters = 0;
+      const auto t0 = Clock::now();
+      double el = 0;
+      while ((el = ms_since(t0)) < seconds * 1000.0 / 6) {
+        c.noalias() = a * b;
+        ++iters;
+      }
+      total += 2.0 * s.m * s.k * s.n * iters / (el * 1e-3) * 1e-9;
+    }
+    best = std::max(best, total);
+    Eigen::setNbThreads(threads);
     bpc::Mat a = bpc::Mat::Random(s.m, s.k), b = bpc::Mat::Random(s.k, s.n), c(s.m, s.n);
     for (int i = 0; i < 3; ++i) c.noalias() = a * b;
     long iters = 0;
     const auto t0 = Clock::now();
     double el = 0;
-    while ((el = ms_since(t0)) < seconds * 1000.0 / 3) {
+    while ((el = ms_since(t0)) < seconds * 1000.0 / 6) {
       c.noalias() = a * b;
       ++iters;
     }
-    best = std::max(best, 2.0 * s.m * s.k * s.n * iters / (el * 1e-3) * 1e-9);
+    best_mt = std::max(best_mt, 2.0 * s.m * s.k * s.n * iters / (el * 1e-3) * 1e-9);
+    Eigen::setNbThreads(0);
   }
-  Eigen::setNbThreads(0);
+  if (eigen_mt) *eigen_mt = best_mt;
   return best;
 }
 
 struct Row {
   std::string pipeline, config;
   int threads = 1;
-  double mean = 0, p50 = 0, p90 = 0, gflop = 0, peak_mb = 0, allocs = 0, sgemm = 0;
+  double mean = 0, p50 = 0, p90 = 0, gflop = 0, peak_mb = 0, extra_mb = 0, allocs = 0, sgemm = 0;
   int reps = 0;
 };
 
@@ -220,6 +243,7 @@ void usage() {
   std::puts(
       "bench_aits [--paper DIR] [--shipped DIR] [--threads 1,2] [--reps 20] [--warmup 3] [--frames 196]\n"
       "           [--pipelines lcm1,lcm1+control,ddim50,flow,flow+control] [--reps-long 5] [--sgemm-seconds 1]\n"
+      "  --pipelines also takes `phase` (phase extraction + manifold alone; a component, not an AITS row).\n"
       "  --reps-long: repetitions for the long pipelines (ddim50, flow, flow+control); an empty DIR skips a config.");
 }
 
@@ -259,10 +283,17 @@ int main(int argc, char** argv) {
 
   std::vector<Row> rows;
   std::vector<std::pair<int, double>> sgemm;
+  // Output of the last run per pipeline/config at the first thread count: results must not depend on the
+  // thread count beyond float rounding.
+  std::vector<std::pair<std::string, bpc::Mat>> first_out;
+  std::vector<std::string> checks;
   for (int nt : threads) {
-    const double r = sgemm_rate(nt, sgemm_seconds);
+    double mt = 0;
+    const double r = sgemm_rate(nt, sgemm_seconds, &mt);
     sgemm.emplace_back(nt, r);
-    std::printf("sgemm (Eigen, shapes 196x256x1024 / 196x1024x256 / 256x256x768) threads=%d: %.1f GFLOP/s\n", nt, r);
+    std::printf("sgemm (Eigen, best of 196x256x1024 / 196x1024x256 / 256x256x768) threads=%d: %.1f GFLOP/s "
+                "(%d independent single-threaded products at once; Eigen's own %d-thread GEMM: %.1f)\n",
+                nt, r, nt, nt, mt);
   }
   std::fflush(stdout);
 
@@ -334,11 +365,17 @@ int main(int argc, char** argv) {
           dj = den_flow;
           cj = cn_flow;
           control = pl == "flow+control";
+        } else if (pl == "phase") {  // a component, not an AITS row: phase extraction + manifold only
+          p.sampler = bpc::SamplerKind::LCM;
+          p.steps = 1;
+          dj = den_lcm;
+          cj = cn_lcm;
         } else {
           std::fprintf(stderr, "bench_aits: unknown pipeline '%s'\n", pl.c_str());
           return 2;
         }
-        if (!model.has_sampler(p.sampler) || !dj || (control && (!model.has_control(p.sampler) || !cj || !pe))) {
+        if (!model.has_sampler(p.sampler) || !dj || (control && (!model.has_control(p.sampler) || !cj || !pe)) ||
+            (pl == "phase" && (!pe || ref.size() == 0))) {
           std::printf("  %s %s: the model lacks a component: skipped\n", pl.c_str(), cname.c_str());
           continue;
         }
@@ -346,9 +383,16 @@ int main(int argc, char** argv) {
         const double guidance = model.guidance_for(p);
         const int calls = steps * (p.sampler != bpc::SamplerKind::LCM && guidance != 1.0 ? 2 : 1);
         flops = calls * Flops::denoiser(*dj, true) + Flops::vae_decode(*vae, T);
+        const bool phase_only = pl == "phase";
+        if (phase_only) flops = Flops::phase_extract(*pe, T);
         if (control) flops += calls * Flops::controlnet_step(*cj) + Flops::control_embedding(*cj, T) +
                               Flops::phase_extract(*pe, T);
         auto run_once = [&]() {
+          if (phase_only) {
+            const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
+            p.control = model.manifold(ph);
+            return;
+          }
           if (control) {
             const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
             p.control = model.manifold(ph);
@@ -363,13 +407,29 @@ int main(int argc, char** argv) {
         const long long base = heap::live.load(), c0 = heap::count.load();
         heap::reset_peak();
         run_once();
-        const double peak_mb = static_cast<double>(heap::peak.load() - base) / (1 << 20);
+        const double peak_mb = static_cast<double>(heap::peak.load()) / (1 << 20);
+        const double extra_mb = static_cast<double>(heap::peak.load() - base) / (1 << 20);
         const double allocs = static_cast<double>(heap::count.load() - c0);
         std::vector<double> t;
         for (int i = 0; i < n_reps; ++i) {
           const auto t0 = Clock::now();
           run_once();
           t.push_back(ms_since(t0));
+        }
+        if (!phase_only) {
+          const std::string key = pl + " " + cname;
+          const bpc::Mat& got = ctx.last().features_norm;
+          bool found = false;
+          for (auto& [k, m] : first_out)
+            if (k == key) {
+              found = true;
+              char buf[256];
+              std::snprintf(buf, sizeof buf, "thread-count check %s: threads=%d vs threads=%d max |diff| %.3g (max |x| %.3g)",
+                            key.c_str(), nt, threads[0], static_cast<double>((got - m).cwiseAbs().maxCoeff()),
+                            static_cast<double>(m.cwiseAbs().maxCoeff()));
+              checks.push_back(buf);
+            }
+          if (!found) first_out.emplace_back(key, got);
         }
         Row r;
         r.pipeline = pl;
@@ -383,6 +443,7 @@ int main(int argc, char** argv) {
         r.p90 = pct(t, 0.9);
         r.gflop = flops * 1e-9;
         r.peak_mb = peak_mb;
+        r.extra_mb = extra_mb;
         r.allocs = allocs;
         for (auto& s : sgemm)
           if (s.first == nt) r.sgemm = s.second;
@@ -396,17 +457,20 @@ int main(int argc, char** argv) {
 
   struct rusage ru {};
   getrusage(RUSAGE_SELF, &ru);
-  std::printf("\n| pipeline | config | threads | mean ms | p50 ms | p90 ms | GFLOP | GFLOP/s | %% of sgemm | heap peak MB | allocs/run |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("\n| pipeline | config | threads | mean ms | p50 ms | p90 ms | GFLOP | GFLOP/s | %% of sgemm | heap peak MB | +MB in run | allocs/run |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : rows) {
     const double rate = r.gflop / (r.mean * 1e-3);
-    std::printf("| %s | %s | %d | %.2f | %.2f | %.2f | %.3f | %.1f | %.0f %% | %.1f | %.0f |\n", r.pipeline.c_str(),
-                r.config.c_str(), r.threads, r.mean, r.p50, r.p90, r.gflop, rate, 100.0 * rate / r.sgemm, r.peak_mb,
-                r.allocs);
+    std::printf("| %s | %s | %d | %.2f | %.2f | %.2f | %.3f | %.1f | %.0f %% | %.1f | %.2f | %.0f |\n",
+                r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean, r.p50, r.p90, r.gflop, rate,
+                100.0 * rate / r.sgemm, r.peak_mb, r.extra_mb, r.allocs);
   }
   std::printf("\nprocess peak RSS (ru_maxrss, all configs loaded in turn): %.1f MB\n",
               static_cast<double>(ru.ru_maxrss) / 1024.0);
-  for (const auto& s : sgemm) std::printf("SGEMM threads=%d %.1f GFLOP/s\n", s.first, s.second);
+  for (const auto& c : checks) std::printf("%s\n", c.c_str());
+  for (const auto& s : sgemm)
+    std::printf("SGEMM threads=%d %.1f GFLOP/s (aggregate of %d single-threaded Eigen products)\n", s.first,
+                s.second, s.first);
   for (const Row& r : rows)
     std::printf("AITS %s %s threads=%d %.1f ms\n", r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean);
   return 0;

@@ -63,4 +63,19 @@ inline void expect_close(const Mat& got, const Golden& g, const std::string& nam
   EXPECT_LE(e, tol) << name;
 }
 
+/// Like expect_close for angles in cycles (phase shifts S): the difference is taken modulo 1, since atan2
+/// near +-0.5 may land on either side. Error is absolute (|d| <= tol), sizes must agree.
+inline void expect_close_cyclic(const Mat& got, const Golden& g, const std::string& name, double tol) {
+  const auto ref = g.out(name).values<double>();
+  ASSERT_EQ(static_cast<size_t>(got.size()), ref.size()) << name;
+  double e = 0;
+  for (size_t i = 0; i < ref.size(); ++i) {
+    double d = double(got.data()[i]) - ref[i];
+    d -= std::round(d);
+    e = std::max(e, std::abs(d));
+  }
+  std::printf("[ golden ] %-28s max |err| mod 1 = %.3g (tol %.3g)\n", name.c_str(), e, tol);
+  EXPECT_LE(e, tol) << name;
+}
+
 }  // namespace bpc::test

@@ -47,7 +47,7 @@ if(CMAKE_SCRIPT_MODE_FILE)
   endif()
 else()
   # ---- GoogleTest: the pipeline ----
-  bpc_add_test_binary(bpc_api_tests test_pipeline.cpp)
+  bpc_add_test_binary(bpc_api_tests test_pipeline.cpp test_shipped.cpp)
 
   # ---- the C API from C ----
   add_executable(bpc_c_api_test test_c_api.c)

@@ -33,6 +33,7 @@
 using namespace bpc;
 using bpc::test::data_path;
 using bpc::test::expect_close;
+using bpc::test::expect_close_cyclic;
 using bpc::test::Golden;
 
 // ---- allocation counting (glibc): every heap allocation, Eigen's included, goes through malloc ----------
@@ -192,17 +193,7 @@ TEST(Pipeline, EditRoundTripMatchesPython) {
   expect_close(ph.A, g, "A", kTolRoundTrip);
   expect_close(ph.F, g, "F", kTolRoundTrip);
   expect_close(ph.B, g, "B", kTolRoundTrip);
-  {  // S is an angle in cycles: compare modulo 1 (atan2 near +-0.5 may land on either side)
-    const auto ref = g.out("S").values<double>();
-    double e = 0;
-    for (Eigen::Index i = 0; i < ph.S.size(); ++i) {
-      double d = ph.S.data()[i] - ref[static_cast<size_t>(i)];
-      d -= std::round(d);
-      e = std::max(e, std::abs(d));
-    }
-    std::printf("[ golden ] %-28s max |err| mod 1 = %.3g (tol %.3g)\n", "S", e, kTolRoundTrip);
-    EXPECT_LE(e, kTolRoundTrip);
-  }
+  expect_close_cyclic(ph.S, g, "S", kTolRoundTrip);
   const auto edits = split_lines(read_edits(g));
   ASSERT_EQ(edits.size(), 3u);
   const phase::PhaseParams ed = model.edit_params(ph, edits);

@@ -92,13 +92,14 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=196)
     ap.add_argument("--cpp", default=None, help="output of bench_aits to merge with")
     ap.add_argument("--json", default=None, help="write the torch rows here")
+    ap.add_argument("--from-json", default=None, help="do not run: merge the torch rows of an earlier --json")
     ap.add_argument("--child-threads", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     args.pipelines = [p for p in args.pipelines.split(",") if p]
     if args.child_threads:
         return child(args)
-    rows = []
-    for n in [int(t) for t in args.threads.split(",") if t]:
+    rows = json.load(open(args.from_json)) if args.from_json else []
+    for n in [] if args.from_json else [int(t) for t in args.threads.split(",") if t]:
         env = dict(os.environ, OMP_NUM_THREADS=str(n), OPENBLAS_NUM_THREADS=str(n), MKL_NUM_THREADS=str(n))
         env["PYTHONPATH"] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         cmd = [sys.executable, "-m", "bpc_ref.bench_torch", "--child-threads", str(n), "--paper", args.paper,

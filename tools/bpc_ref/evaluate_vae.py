@@ -4,7 +4,10 @@
 
 Each test clip is encoded (posterior mean), decoded at its own length, and both the real and the
 reconstructed features are turned into global joint positions with recover_from_ric. Reported:
-global MPJPE (trajectory included) and root-relative MPJPE (Hips subtracted per frame).
+global MPJPE (trajectory included) and root-relative MPJPE (Hips subtracted per frame), and how much of
+the real motion's oscillation survives: per clip, the temporal std of the root-relative hand and foot positions
+in the reconstruction divided by that of the real clip (1 = all of it; a VAE that decodes a static mean pose
+scores near 0), averaged over clips.
 """
 import argparse
 import json
@@ -34,6 +37,9 @@ def main(argv=None):
     vae.eval()
     mean, std = torch.from_numpy(data.mean), torch.from_numpy(data.std)
     glob, rel, n = 0.0, 0.0, 0
+    joints = json.load(open("data/skeleton.json"))["joints"]
+    ends = [joints.index(j) for j in ("Hand_L", "Hand_R", "Foot_L", "Foot_R")]
+    ratios = []
     for i in range(len(data)):
         x = data.feats[i][None]
         mu, _ = vae.encode(x)
@@ -46,8 +52,13 @@ def main(argv=None):
         rc = p_rec - p_rec[:, :1]
         rel += torch.linalg.norm(rr - rc, dim=-1).sum().item()
         n += d.numel()
+        real_sd = rr[:, ends].std(0).norm(dim=-1)
+        keep = real_sd > 0.01  # joints that move at least 1 cm
+        if keep.any():
+            ratios.append((rc[:, ends].std(0).norm(dim=-1)[keep] / real_sd[keep]).mean().item())
     res = {"split": args.split, "clips": len(data), "mpjpe_global_cm": 100 * glob / n,
-           "mpjpe_root_relative_cm": 100 * rel / n, "wall_s": round(time.time() - t0, 1)}
+           "mpjpe_root_relative_cm": 100 * rel / n,
+           "oscillation_retained_hands_feet": sum(ratios) / len(ratios), "wall_s": round(time.time() - t0, 1)}
     print(json.dumps(res))
 
 

@@ -61,3 +61,24 @@ def render_strip(positions: np.ndarray, parents: Sequence[int], path_png: str, n
     fig.tight_layout()
     fig.savefig(path_png, dpi=80)
     plt.close(fig)
+
+
+def main(argv=None):
+    """Render a motion written by `bpc generate --json` to a PNG strip:
+        PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render motion.json out.png [--title TEXT] [--frames 8]"""
+    import argparse
+    import json
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("motion_json")
+    ap.add_argument("png")
+    ap.add_argument("--title", default=None)
+    ap.add_argument("--frames", type=int, default=8)
+    args = ap.parse_args(argv)
+    with open(args.motion_json) as f:
+        m = json.load(f)
+    render_strip(np.asarray(m["positions"], dtype=np.float64).reshape(m["n_frames"], len(m["joints"]), 3),
+                 m["parents"], args.png, n_frames=args.frames, title=args.title, names=m["joints"])
+
+
+if __name__ == "__main__":
+    main()

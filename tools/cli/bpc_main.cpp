@@ -4,6 +4,7 @@
 //   bpc generate --text "..." --control ref.bvh --edit right_arm.A*=1.5 --edit legs.F*=0.5 --out edited.bvh
 //   bpc phase ref.bvh [--json]
 //   bpc inspect [MODEL_DIR]
+//   bpc batch JOBS.json --out-dir DIR        (tools/cli/batch.cpp: many jobs in one process)
 //
 // Model directory: --model DIR, else $BPC_MODEL, else the compile-time BPC_DEFAULT_MODEL_DIR (data/model).
 // Exit status: 0 success, 1 runtime error (bad file, model, input the model refuses), 2 usage error.
@@ -32,6 +33,11 @@
 
 namespace fs = std::filesystem;
 
+namespace bpc_cli {
+extern const char* kBatchUsage;
+int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::string*));
+}  // namespace bpc_cli
+
 namespace {
 
 const char* kUsage =
@@ -49,6 +55,8 @@ const char* kUsage =
     "           Prints the phase parameters A F S B of each body part (means over frames; --json: every frame).\n"
     "  inspect [MODEL_DIR]\n"
     "           Lists the model's components, sizes, tensor and parameter counts.\n"
+    "  batch JOBS.json --out-dir DIR [--report REPORT.json]\n"
+    "           Runs a JSON list of generation jobs in one process, writing .npy features (bpc batch --help).\n"
     "  version  Prints the library version.\n"
     "\n"
     "common options:\n"
@@ -147,6 +155,12 @@ std::string model_dir(const Args& a) {
     bpc::fail("no model: the default model directory '", d,
               "' does not exist (pass --model DIR or set BPC_MODEL to an exported model directory)");
   return d;
+}
+
+std::string batch_model_dir(const std::string* arg) {
+  Args a;
+  if (arg) a.single["--model"] = *arg;
+  return model_dir(a);
 }
 
 bool same_file(const std::string& a, const std::string& b) {
@@ -346,6 +360,25 @@ int cmd_inspect(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc >= 2 && std::strcmp(argv[1], "batch") == 0) {
+    for (int i = 2; i < argc; ++i)
+      if (!std::strcmp(argv[i], "-h") || !std::strcmp(argv[i], "--help")) {
+        std::fputs(bpc_cli::kBatchUsage, stdout);
+        return 0;
+      }
+    try {
+      return bpc_cli::cmd_batch(argc, argv, batch_model_dir);
+    } catch (const std::invalid_argument& e) {
+      std::fprintf(stderr, "bpc: %s\n(run 'bpc batch --help' for usage)\n", e.what());
+      return 2;
+    } catch (const bpc::Error& e) {
+      std::fprintf(stderr, "bpc: error: %s\n", e.what());
+      return 1;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
+      return 1;
+    }
+  }
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
     if (s == "-h" || s == "--help" || (i == 1 && s == "help")) {

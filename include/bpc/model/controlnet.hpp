@@ -13,6 +13,7 @@
 #include "bpc/model/phase_encoder.hpp"
 #include "bpc/nn/activations.hpp"
 #include "bpc/nn/linear.hpp"
+#include "bpc/nn/parallel.hpp"
 
 namespace bpc::model {
 
@@ -48,12 +49,14 @@ class PhaseControlNet {
 
   /// MLP(phase_encoder(P)): phase [T, phase_dim] -> control [n_latent, latent_dim] (added to z_t).
   void control_embedding(const MatRef& phase, Mat& control, Workspace& ws) const {
-    phase_encoder_.forward(phase, ws.g, ws.pe);
-    cond_mlp_1_.forward(ws.g, ws.h1);
-    nn::silu_(ws.h1);
-    cond_mlp_2_.forward(ws.h1, ws.h2);
-    nn::silu_(ws.h2);
-    cond_mlp_3_.forward(ws.h2, control);
+    nn::serial([&] {  // small products: single-threaded (nn/parallel.hpp)
+      phase_encoder_.forward(phase, ws.g, ws.pe);
+      cond_mlp_1_.forward(ws.g, ws.h1);
+      nn::silu_(ws.h1);
+      cond_mlp_2_.forward(ws.h1, ws.h2);
+      nn::silu_(ws.h2);
+      cond_mlp_3_.forward(ws.h2, control);
+    });
   }
 
   /// The n_layers residuals strength * controlnet_blocks[l](block_l) [n_latent + 2, d] of the trunk run on
@@ -65,13 +68,15 @@ class PhaseControlNet {
     detail::check_shape(control, dc.n_latent, dc.latent_dim, "PhaseControlNet", "control embedding");
     ws.zc.resize(dc.n_latent, dc.latent_dim);
     ws.zc = z + control;
-    trunk_.trunk(ws.zc, timestep, text_emb, guidance, ws.blocks, ws.trunk);
     if (out.size() != blocks_.size()) out.resize(blocks_.size());
-    const float s = static_cast<float>(strength);
-    for (size_t l = 0; l < blocks_.size(); ++l) {
-      blocks_[l].forward(ws.blocks[l], out[l]);
-      if (s != 1.0f) out[l] *= s;
-    }
+    nn::serial([&] {  // n_latent + 2 tokens: single-threaded (nn/parallel.hpp)
+      trunk_.trunk(ws.zc, timestep, text_emb, guidance, ws.blocks, ws.trunk);
+      const float s = static_cast<float>(strength);
+      for (size_t l = 0; l < blocks_.size(); ++l) {
+        blocks_[l].forward(ws.blocks[l], out[l]);
+        if (s != 1.0f) out[l] *= s;
+      }
+    });
   }
 
   const ControlNetConfig& config() const { return c_; }

@@ -57,17 +57,22 @@ class Denoiser {
   void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
                const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
     BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
-    tokens(z, timestep, text_emb, guidance, ws);
-    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
-    latent_post_.forward(ws.x.topRows(c_.n_latent), out);
+    // A few dozen tokens: single-threaded (threads would only synchronise; see nn/parallel.hpp).
+    nn::serial([&] {
+      tokens(z, timestep, text_emb, guidance, ws);
+      transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
+      latent_post_.forward(ws.x.topRows(c_.n_latent), out);
+    });
   }
 
   /// The transformer's n_layers block outputs [n_latent + 2, d] (ControlNet trunk; the final norm, when
   /// there is one, is not part of the blocks).
   void trunk(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
              std::vector<Mat>& blocks, Workspace& ws) const {
-    tokens(z, timestep, text_emb, guidance, ws);
-    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
+    nn::serial([&] {
+      tokens(z, timestep, text_emb, guidance, ws);
+      transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
+    });
   }
 
   /// The input tokens into ws.x [n_latent + 2, d] (models.Denoiser.tokens).

@@ -239,7 +239,8 @@ class PhaseExtractor {
   /// 2 (T + N) N hidden floats), one WindowScratch per OpenMP thread.
   /// No allocation after the first call with the same number of frames and threads.
   struct Workspace {
-    Mat padded, g, pre, suf;
+    /// Per body part: padded input [T + N - 1, C_p], tap products, their diagonal sums.
+    std::vector<Mat> padded, g, pre, suf;
     std::vector<PeriodicAutoencoder::WindowScratch> threads;
     PeriodicAutoencoder::DecodeScratch dec;
   };
@@ -274,40 +275,52 @@ class PhaseExtractor {
 #endif
     if (ws.threads.size() < nt) ws.threads.resize(nt);
     const std::int64_t n = window(), half = n / 2, rows = t_len + n - 1;
+    for (auto* v : {&ws.padded, &ws.g, &ws.pre, &ws.suf})
+      if (static_cast<int>(v->size()) != np) v->resize(static_cast<size_t>(np));
     for (int p = 0; p < np; ++p) {
       const auto& idx = c_.part_features[p];
-      const std::int64_t cin = static_cast<std::int64_t>(idx.size());
-      const PeriodicAutoencoder& pae = paes_[p];
-      ws.padded.resize(rows, max_cin_);  // widest part: one buffer for all parts, no reallocation
+      const std::int64_t cin = static_cast<std::int64_t>(idx.size()), hid = paes_[p].config().hidden;
+      Mat& pad = ws.padded[p];
+      pad.resize(rows, cin);
       for (std::int64_t r = 0; r < rows; ++r) {
         const std::int64_t src = std::clamp<std::int64_t>(r - half, 0, t_len - 1);
-        for (std::int64_t c = 0; c < cin; ++c) ws.padded(r, c) = features(src, idx[c]);
+        for (std::int64_t c = 0; c < cin; ++c) pad(r, c) = features(src, idx[c]);
       }
-      const std::int64_t hid = pae.config().hidden;
-      ws.g.resize(n * (rows + n - 1), hid);
-      ws.pre.resize(rows * n, hid);
-      ws.suf.resize(rows * n, hid);
-      const std::int64_t col = static_cast<std::int64_t>(p) * k;
-      const MatRef padded = ws.padded.leftCols(cin);
-      // One parallel region per part: tap products (split by taps), diagonal sums (split by diagonals), then
-      // the windows. Inside the region Eigen's products run single-threaded on stack buffers (no allocation,
-      // no nested threads).
+      ws.g[p].resize(n * (rows + n - 1), hid);
+      ws.pre[p].resize(rows * n, hid);
+      ws.suf[p].resize(rows * n, hid);
+    }
+    // One parallel region for all parts, three work-shared loops (two barriers): tap products of every
+    // (part, tap), diagonal sums of every (part, block of 8 diagonals), then every (part, window). Each item
+    // is computed the same way whatever the thread count. Inside, Eigen's products are single-threaded
+    // (stack buffers, no allocation, no nested threads).
+    const std::int64_t n_diag = (rows + 7) / 8;
 #pragma omp parallel
-      {
-#pragma omp for schedule(static)
-        for (std::int64_t i = 0; i < n; ++i) pae.tap_products(padded, ws.g, i, i + 1);
-#pragma omp for schedule(static)
-        for (std::int64_t d = 0; d < rows; d += 8) pae.diagonal_sums(ws.g, ws.pre, ws.suf, d, std::min(rows, d + 8));
-#pragma omp for schedule(static)
-        for (std::int64_t t = 0; t < t_len; ++t) {
+    {
+#pragma omp for schedule(dynamic, 4)
+      for (std::int64_t it = 0; it < np * n; ++it) {
+        const int p = static_cast<int>(it / n);
+        const std::int64_t i = it % n;
+        paes_[p].tap_products(ws.padded[p], ws.g[p], i, i + 1);
+      }
+#pragma omp for schedule(dynamic, 4)
+      for (std::int64_t it = 0; it < np * n_diag; ++it) {
+        const int p = static_cast<int>(it / n_diag);
+        const std::int64_t d = (it % n_diag) * 8;
+        paes_[p].diagonal_sums(ws.g[p], ws.pre[p], ws.suf[p], d, std::min(rows, d + 8));
+      }
+#pragma omp for schedule(dynamic, 16)
+      for (std::int64_t it = 0; it < np * t_len; ++it) {
+        const int p = static_cast<int>(it / t_len);
+        const std::int64_t t = it % t_len, col = static_cast<std::int64_t>(p) * k;
 #ifdef _OPENMP
-          PeriodicAutoencoder::WindowScratch& s = ws.threads[static_cast<size_t>(omp_get_thread_num())];
+        PeriodicAutoencoder::WindowScratch& s = ws.threads[static_cast<size_t>(omp_get_thread_num())];
 #else
-          PeriodicAutoencoder::WindowScratch& s = ws.threads[0];
+        PeriodicAutoencoder::WindowScratch& s = ws.threads[0];
 #endif
-          pae.window_params(ws.pre, ws.suf, t, out.A.data() + t * out.A.cols() + col, out.F.data() + t * out.F.cols() + col,
-                            out.S.data() + t * out.S.cols() + col, out.B.data() + t * out.B.cols() + col, s);
-        }
+        paes_[p].window_params(ws.pre[p], ws.suf[p], t, out.A.data() + t * out.A.cols() + col,
+                               out.F.data() + t * out.F.cols() + col, out.S.data() + t * out.S.cols() + col,
+                               out.B.data() + t * out.B.cols() + col, s);
       }
     }
   }

@@ -81,12 +81,14 @@ class MotionVAE {
     detail::check_shape(z, c_.n_latent, c_.latent_dim, "MotionVAE::decode", "z");
     BPC_CHECK(n_frames >= 1 && n_frames <= c_.max_frames, "MotionVAE::decode: n_frames ", n_frames,
               " is outside [1, ", c_.max_frames, "] (the model's max_frames)");
-    decoder_latent_proj_.forward(z, ws.mem);
-    ws.mem += mem_pos_;
+    nn::serial([&] {
+      decoder_latent_proj_.forward(z, ws.mem);
+      ws.mem += mem_pos_;
+    });
     ws.tokens.resize(n_frames, c_.d_model);
     ws.tokens = query_pos_decoder_.topRows(n_frames);  // zero queries + positions
-    decoder_.forward_(ws.tokens, &ws.mem, nullptr, nullptr, nullptr, nullptr, ws.st);
-    final_layer_.forward(ws.tokens, features);
+    decoder_.forward_(ws.tokens, &ws.mem, nullptr, nullptr, nullptr, nullptr, ws.st);  // row-parallel
+    nn::serial([&] { final_layer_.forward(ws.tokens, features); });
   }
 
   /// z <- z * latent_std + latent_mean (the pipeline's un-normalisation before decode), in place.

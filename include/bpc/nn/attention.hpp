@@ -65,6 +65,38 @@ class MultiheadAttention {
     attend(s.qkv, s.kv.leftCols(d_), s.kv.rightCols(d_), key_padding_mask, y, s);
   }
 
+  // ---- row-block API (SkipTransformer's row-parallel forward: each thread owns a block of query rows) ----
+  /// Per-thread buffers of the row-block calls.
+  struct RowScratch {
+    Mat q;    ///< cross: [n, d] queries of the block
+    Mat kv;   ///< cross: [Tk, 2d] keys | values of the memory
+    Mat sc;   ///< [n, T] self-attention scores of one head
+    Mat scx;  ///< [n, Tk] cross-attention scores (separate: no re-allocation between the two)
+    Mat ctx;  ///< [n, d] head outputs
+  };
+  /// Rows [r0, r0 + n) of the fused projection qkv [T, 3d] (sized by the caller) of x [T, d].
+  void self_qkv_rows(const Mat& x, Mat& qkv, Eigen::Index r0, Eigen::Index n) const {
+    auto out = qkv.middleRows(r0, n);
+    out.noalias() = x.middleRows(r0, n) * w_in_;
+    out.rowwise() += b_in_;
+  }
+  /// Self-attention output y [n, d] of query rows [r0, r0 + n), given every row of qkv (heads serial).
+  /// The mask must have been validated (size, at least one key kept).
+  void self_attend_rows(const Mat& qkv, Eigen::Index r0, Eigen::Index n, const Mask* mask, Mat& y,
+                        RowScratch& s) const {
+    attend_serial(qkv.middleRows(r0, n).leftCols(d_), qkv.middleCols(d_, d_), qkv.rightCols(d_), mask, y, s.sc, s);
+  }
+  /// Cross-attention output y [n, d] of query rows x [n, d] against memory [Tk, d] (validated mask).
+  void cross_rows(const MatRef& x, const MatRef& memory, const Mask* mask, Mat& y, RowScratch& s) const {
+    s.q.resize(x.rows(), d_);
+    s.q.noalias() = x * w_in_.leftCols(d_);
+    s.q.rowwise() += b_in_.head(d_);
+    s.kv.resize(memory.rows(), 2 * d_);
+    s.kv.noalias() = memory * w_in_.rightCols(2 * d_);
+    s.kv.rowwise() += b_in_.tail(2 * d_);
+    attend_serial(s.q, s.kv.leftCols(d_), s.kv.rightCols(d_), mask, y, s.scx, s);
+  }
+
   std::int64_t d_model() const { return d_; }
   std::int64_t n_heads() const { return h_; }
 
@@ -77,6 +109,23 @@ class MultiheadAttention {
 
   void check_in(const MatRef& x, const char* what) const {
     BPC_CHECK(x.cols() == d_, "MultiheadAttention: ", what, " has ", x.cols(), " columns, expected d_model ", d_);
+  }
+
+  // attend() for one thread: heads in turn, one [tq, tk] score buffer.
+  void attend_serial(const MatRef& q, const MatRef& k, const MatRef& v, const Mask* mask, Mat& y, Mat& sc,
+                     RowScratch& s) const {
+    const Eigen::Index tq = q.rows(), tk = k.rows(), dh = d_ / h_;
+    const float scale = 1.0f / std::sqrt(static_cast<float>(dh));
+    s.ctx.resize(tq, d_);
+    sc.resize(tq, tk);
+    for (std::int64_t h = 0; h < h_; ++h) {
+      sc.noalias() = q.middleCols(h * dh, dh) * k.middleCols(h * dh, dh).transpose();
+      softmax_rows_(sc, scale, mask);
+      s.ctx.middleCols(h * dh, dh).noalias() = sc * v.middleCols(h * dh, dh);
+    }
+    y.resize(tq, d_);
+    y.noalias() = s.ctx * w_out_;
+    y.rowwise() += b_out_;
   }
 
   // softmax(q k^T / sqrt(dh)) v per head, then the output projection.

@@ -18,10 +18,13 @@ class LayerNorm {
   LayerNorm(RowVec weight, RowVec bias, float eps = 1e-5f) : g_(std::move(weight)), b_(std::move(bias)), eps_(eps) {}
 
   /// Normalises every row of x [T, d] in place.
-  void forward_(Mat& x) const {
+  void forward_(Mat& x) const { forward_rows_(x, 0, x.rows()); }
+
+  /// Normalises rows [r0, r0 + n) of x in place (the row-parallel transformer's per-thread blocks).
+  void forward_rows_(Mat& x, Eigen::Index r0, Eigen::Index n) const {
     BPC_CHECK(x.cols() == g_.size(), "LayerNorm: input has ", x.cols(), " columns, expected ", g_.size());
     const float inv_d = 1.0f / static_cast<float>(x.cols());
-    for (Eigen::Index r = 0; r < x.rows(); ++r) {
+    for (Eigen::Index r = r0; r < r0 + n; ++r) {
       auto row = x.row(r).array();
       const float mean = row.sum() * inv_d;
       row -= mean;

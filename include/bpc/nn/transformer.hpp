@@ -1,6 +1,8 @@
 // bpc/nn/transformer.hpp - post-norm transformer layers and the MLD / MotionLCM skip transformer.
 #pragma once
 
+#include <algorithm>
+#include <exception>
 #include <vector>
 
 #include "bpc/core/tensor.hpp"
@@ -9,6 +11,7 @@
 #include "bpc/nn/attention.hpp"
 #include "bpc/nn/layer_norm.hpp"
 #include "bpc/nn/linear.hpp"
+#include "bpc/nn/parallel.hpp"
 
 namespace bpc::nn {
 
@@ -64,6 +67,38 @@ class TransformerLayer {
     ff_norm->forward_(x);
   }
 
+  /// Per-thread buffers of the row-block calls (SkipTransformer's row-parallel forward).
+  struct RowScratch {
+    MultiheadAttention::RowScratch attn;
+    Mat a;  ///< [n, d] sub-layer output of the block
+    Mat h;  ///< [n, ff] feed-forward hidden of the block
+  };
+  /// Step 1 of forward_ on rows [r0, r0 + n): their self-attention projections into qkv [T, 3d].
+  void qkv_rows(const Mat& x, Mat& qkv, Eigen::Index r0, Eigen::Index n) const {
+    self_attn_.self_qkv_rows(x, qkv, r0, n);
+  }
+  /// Step 2 (after every row's qkv is ready): the rest of the layer for rows [r0, r0 + n) of x, in place.
+  /// Shapes and masks must have been validated (SkipTransformer::forward_ does).
+  void rest_rows(Mat& x, const Mat& qkv, const Mat* memory, const Mask* key_padding_mask,
+                 const Mask* memory_key_padding_mask, Eigen::Index r0, Eigen::Index n, RowScratch& s) const {
+    auto xr = x.middleRows(r0, n);
+    self_attn_.self_attend_rows(qkv, r0, n, key_padding_mask, s.a, s.attn);
+    xr += s.a;
+    norm1_.forward_rows_(x, r0, n);
+    const LayerNorm* ff_norm = &norm2_;
+    if (decoder_) {
+      cross_attn_.cross_rows(xr, *memory, memory_key_padding_mask, s.a, s.attn);
+      xr += s.a;
+      norm2_.forward_rows_(x, r0, n);
+      ff_norm = &norm3_;
+    }
+    linear1_.forward(xr, s.h);
+    gelu_(s.h);
+    linear2_.forward(s.h, s.a);
+    xr += s.a;
+    ff_norm->forward_rows_(x, r0, n);
+  }
+
   bool is_decoder() const { return decoder_; }
 
  private:
@@ -106,10 +141,15 @@ class SkipTransformer {
  public:
   /// Buffers for one forward at a time (per thread / per context).
   struct Scratch {
-    TransformerLayer::Scratch layer;
-    std::vector<Mat> skips;  ///< the skip stack, (n_layers - 1) / 2 entries
-    Mat fused;               ///< [T, d] output of a linear block
+    TransformerLayer::Scratch layer;  ///< (TransformerLayer::forward_ callers; unused by forward_)
+    std::vector<Mat> skips;  ///< the skip stack, (n_layers - 1) / 2 entries [T, d]
+    Mat fused;               ///< (unused since the row-parallel forward)
+    Mat qkv[2];              ///< [T, 3d] self-attention projections, alternating between layers
+    std::vector<TransformerLayer::RowScratch> rows;  ///< one per thread
   };
+
+  /// A thread gets at least this many rows (fewer rows: the stack runs on one thread).
+  static constexpr Eigen::Index kMinRowsPerThread = 32;
 
   SkipTransformer() = default;
   /// Loads every block from `w` scoped to this module (e.g. w.scope("denoiser.")).
@@ -144,27 +184,74 @@ class SkipTransformer {
         BPC_CHECK(r.size() == 0 || (r.rows() == x.rows() && r.cols() == x.cols()), "SkipTransformer: residual is [",
                   r.rows(), ", ", r.cols(), "], expected [", x.rows(), ", ", x.cols(), "]");
     }
-    if (blocks && static_cast<std::int64_t>(blocks->size()) != cfg_.n_layers) blocks->resize(cfg_.n_layers);
-    if (s.skips.size() != input_.size()) s.skips.resize(input_.size());
-    std::int64_t l = 0;
-    auto finish_block = [&](std::int64_t idx) {
-      if (residuals && (*residuals)[idx].size()) x += (*residuals)[idx];
-      if (blocks) (*blocks)[idx] = x;
+    const Eigen::Index T = x.rows(), d = cfg_.d_model;
+    BPC_CHECK(T > 0, "SkipTransformer: empty input");
+    // Everything that can fail is checked here: nothing may throw inside the parallel region.
+    auto check_mask = [](const Mask* m, Eigen::Index n, const char* what) {
+      if (!m) return;
+      BPC_CHECK(static_cast<Eigen::Index>(m->size()) == n, "SkipTransformer: ", what, " has ", m->size(),
+                " entries for ", n, " keys");
+      bool any = false;
+      for (auto v : *m) any |= (v == 0);
+      BPC_CHECK(any, "SkipTransformer: every key of the ", what, " is masked");
     };
-    for (size_t i = 0; i < input_.size(); ++i, ++l) {
-      input_[i].forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
-      finish_block(l);
-      s.skips[i] = x;
+    check_mask(key_padding_mask, T, "key_padding_mask");
+    if (cfg_.decoder) {
+      BPC_CHECK(memory != nullptr, "DecoderLayer: memory is required");
+      BPC_CHECK(memory->cols() == d && memory->rows() > 0, "SkipTransformer: memory is [", memory->rows(), ", ",
+                memory->cols(), "], expected [Tk > 0, ", d, "]");
+      check_mask(memory_key_padding_mask, memory->rows(), "memory_key_padding_mask");
     }
-    middle_.forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
-    finish_block(l++);
-    for (size_t i = 0; i < output_.size(); ++i, ++l) {
-      linear_[i].forward_concat(x, s.skips[input_.size() - 1 - i], s.fused);
-      x.swap(s.fused);
-      output_[i].forward_(x, memory, key_padding_mask, memory_key_padding_mask, s.layer);
-      finish_block(l);
+    if (blocks && static_cast<std::int64_t>(blocks->size()) != cfg_.n_layers) blocks->resize(cfg_.n_layers);
+    if (blocks)
+      for (Mat& b : *blocks) b.resize(T, d);
+    if (s.skips.size() != input_.size()) s.skips.resize(input_.size());
+    for (Mat& m : s.skips) m.resize(T, d);
+    for (Mat& m : s.qkv) m.resize(T, 3 * d);
+    // Row-parallel: thread i owns rows [i T / n, (i + 1) T / n) of every block; rows only meet in attention,
+    // so one barrier per layer (after the qkv projections, double-buffered across layers) is all the
+    // synchronisation. Products inside run single-threaded (parallel.hpp).
+    const int want = static_cast<int>(std::max<Eigen::Index>(
+        1, std::min<Eigen::Index>(available_threads(), T / kMinRowsPerThread)));
+    if (static_cast<int>(s.rows.size()) < want) s.rows.resize(static_cast<size_t>(want));
+    auto body = [&](int tid, int nt) {
+      const Eigen::Index r0 = tid * T / nt, n = (tid + 1) * T / nt - r0;
+      TransformerLayer::RowScratch& rs = s.rows[static_cast<size_t>(tid)];
+      std::int64_t l = 0;
+      auto run_layer = [&](const TransformerLayer& layer) {
+        const Mat& qkv = s.qkv[l & 1];
+        layer.qkv_rows(x, s.qkv[l & 1], r0, n);
+        if (nt > 1) {
+#pragma omp barrier
+        }
+        layer.rest_rows(x, qkv, memory, key_padding_mask, memory_key_padding_mask, r0, n, rs);
+        if (residuals && (*residuals)[l].size()) x.middleRows(r0, n) += (*residuals)[l].middleRows(r0, n);
+        if (blocks) (*blocks)[l].middleRows(r0, n) = x.middleRows(r0, n);
+        ++l;
+      };
+      for (size_t i = 0; i < input_.size(); ++i) {
+        run_layer(input_[i]);
+        s.skips[i].middleRows(r0, n) = x.middleRows(r0, n);
+      }
+      run_layer(middle_);
+      for (size_t i = 0; i < output_.size(); ++i) {
+        linear_[i].forward_concat(x.middleRows(r0, n), s.skips[input_.size() - 1 - i].middleRows(r0, n), rs.a);
+        x.middleRows(r0, n) = rs.a;
+        run_layer(output_[i]);
+      }
+      if (cfg_.final_norm) norm_.forward_rows_(x, r0, n);
+    };
+#ifdef _OPENMP
+    if (want > 1) {
+#pragma omp parallel num_threads(want)
+      {
+        omp_set_num_threads(1);  // Eigen single-threaded inside (this implicit task's ICV only)
+        body(omp_get_thread_num(), omp_get_num_threads());
+      }
+      return;
     }
-    if (cfg_.final_norm) norm_.forward_(x);
+#endif
+    serial([&] { body(0, 1); });
   }
 
   const SkipTransformerConfig& config() const { return cfg_; }
