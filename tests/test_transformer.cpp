@@ -3,6 +3,10 @@
 // per element |got - ref| <= tol * (1 + |ref|).
 #include <gtest/gtest.h>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include "bpc/nn/nn.hpp"
 #include "golden.hpp"
 
@@ -115,4 +119,38 @@ TEST(Transformer, ThreadCountIndependent) {
   st.forward_(b, &mem, nullptr, nullptr, nullptr, nullptr, s);
   Eigen::setNbThreads(0);
   EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-6f);
+}
+
+// The row-parallel path (SkipTransformer splits the rows of a long sequence between OpenMP threads once each
+// thread gets at least kMinRowsPerThread rows): 1 and 2 OpenMP threads on 196 frames with a key-padding mask
+// and residuals must agree to float rounding (each row's arithmetic is the same; tol 1e-5).
+TEST(Transformer, RowParallelMatchesSerial) {
+#ifdef _OPENMP
+  SkipTransformerConfig c;
+  c.d_model = 32;
+  c.n_heads = 4;
+  c.ff_size = 64;
+  c.n_layers = 5;
+  c.decoder = true;
+  SkipTransformer st(WeightMap::synthetic(5), c);
+  SkipTransformer::Scratch s1, s2;
+  const Mat x0 = Mat::Random(196, 32), mem = Mat::Random(8, 32);
+  Mask kpm(196, 0);
+  for (int i = 180; i < 196; ++i) kpm[i] = 1;
+  std::vector<Mat> res;
+  for (int l = 0; l < 5; ++l) res.push_back(Mat::Random(196, 32) * 0.1f);
+  Mat a = x0, b = x0;
+  std::vector<Mat> blocks_a, blocks_b;
+  const int prev = omp_get_max_threads();
+  omp_set_num_threads(1);
+  st.forward_(a, &mem, &kpm, nullptr, &res, &blocks_a, s1);
+  omp_set_num_threads(2);
+  st.forward_(b, &mem, &kpm, nullptr, &res, &blocks_b, s2);
+  omp_set_num_threads(prev);
+  EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-5f);
+  ASSERT_EQ(blocks_a.size(), blocks_b.size());
+  for (size_t l = 0; l < blocks_a.size(); ++l) EXPECT_LE((blocks_a[l] - blocks_b[l]).cwiseAbs().maxCoeff(), 1e-5f) << l;
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
 }

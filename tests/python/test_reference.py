@@ -104,8 +104,8 @@ class ModelTests(unittest.TestCase):
         cn.init_from_backbone(den)
         z, t, e = torch.randn(1, 4, 8), torch.tensor([500.0]), torch.randn(1, 8)
         ctrl = cn.control_embedding(torch.randn(1, 50, 20), torch.tensor([50]))
-        self.assertTrue(torch.equal(ctrl, torch.zeros_like(ctrl)))
         res = cn(z, t, e, ctrl)
+        self.assertTrue(all(torch.equal(r, torch.zeros_like(r)) for r in res))
         self.assertTrue(torch.equal(den(z, t, e, residuals=res), den(z, t, e)))
 
     def test_vae_masked_padding_matches_unpadded(self):

@@ -213,9 +213,10 @@ class PhaseControlNet(nn.Module):
         self.phase_encoder = PhaseEncoder(cfg["phase_encoder"])
         self.cond_mlp_1 = nn.Linear(ld, hid)
         self.cond_mlp_2 = nn.Linear(hid, hid)
+        # Not zero-initialised: the block projections below already make the untrained ControlNet an exact
+        # identity, and zeroing this layer too left the phase path without gradient for a whole (short)
+        # training run: the first shipped ControlNet learned a constant residual that ignored the phase.
         self.cond_mlp_3 = nn.Linear(hid, ld)
-        nn.init.zeros_(self.cond_mlp_3.weight)
-        nn.init.zeros_(self.cond_mlp_3.bias)
         self.controlnet = Denoiser(dcfg, with_head=False, dropout=dropout)
         self.controlnet_blocks = nn.ModuleList([nn.Linear(d, d) for _ in range(dcfg["n_layers"])])
         for lin in self.controlnet_blocks:

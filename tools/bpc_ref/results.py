@@ -108,7 +108,7 @@ class Batch:
         wall = time.time() - t0
         ms = [j["ms"] for j in reps if j["ok"]]
         call = {"name": name, "jobs": n, "failed": len(failed), "wall_s": wall,
-                "ms_per_job": float(np.mean(ms)) if ms else float("nan"), "shards": k}
+                "ms_per_job": float(np.median(ms)) if ms else float("nan"), "shards": k}
         self.calls.append(call)
         log(f"bpc batch {name}: {n} jobs ({len(failed)} failed) in {wall:.1f} s, "
             f"{call['ms_per_job']:.2f} ms/job, {k} process(es)")
@@ -385,8 +385,48 @@ class Results:
                               f"(first: {r['failed'][0]['error']}).")
         with self.timed(f"Fig. 3 + locality, {sampler.upper()}: measure"):
             res = self.measure_fig3(out_dir, jobs, meta)
+        with self.timed(f"Fig. 3 + locality, {sampler.upper()}: PyTorch cross-check"):
+            res["xcheck"] = self.crosscheck(out_dir, jobs, meta, sampler)
         self.cleanup(out_dir)
         return res
+
+    def crosscheck(self, out_dir, jobs, meta, sampler, n_cases: int = 2) -> List[dict]:
+        """A few Fig. 3 cases again with the PyTorch reference pipeline (bpc_ref.pipeline): C++ vs PyTorch
+        outputs, and how much the A x 2 edit and the control itself change the output in each."""
+        import torch
+        from .pipeline import Model
+        from .phase import apply_edits, manifold, parse_edit
+        if not hasattr(self, "torch_model"):
+            self.torch_model = Model(self.a.model)
+        m = self.torch_model
+        wb = m.extractor.cfg["with_offset"]
+        byname = {j["out"]: j for j in jobs}
+        out = []
+        for p in ("left_low", "right_up"):
+            for (pp, i, sd, kind, x), j in zip(meta, jobs):
+                if not (pp == p and sd == 0 and kind == "A" and x == 2.0):
+                    continue
+                ref_j = byname.get(j["out"].replace("_A2.npy", "_ref1.npy"))
+                fe, fr = os.path.join(out_dir, j["out"]), os.path.join(out_dir, ref_j["out"]) if ref_j else ""
+                if not (ref_j and os.path.exists(fe) and os.path.exists(fr)):
+                    continue
+                with torch.no_grad():
+                    emb = m.embed(j["text"])
+                    ph = m.extract_phase(m.normalise(torch.from_numpy(np.load(self.ref_path[i]))))
+                    gen = {}
+                    for key, edits in (("ref", []), ("edit", j["edits"])):
+                        P = manifold(apply_edits(ph, [parse_edit(e) for e in edits], wb), wb)
+                        gen[key] = m.denormalise(m.generate(emb, j["frames"], j["seed"], sampler, phase=P)).numpy()
+                    gen["none"] = m.denormalise(m.generate(emb, j["frames"], j["seed"], sampler)).numpy()
+                ce, cr = np.load(fe), np.load(fr)
+                out.append({"case": f"{self.clips[i]['content']} #{i}, {j['edits'][0]}",
+                            "cpp_vs_torch": float(max(np.abs(ce - gen["edit"]).max(), np.abs(cr - gen["ref"]).max())),
+                            "edit_cpp": float(np.abs(ce - cr).mean()), "edit_torch": float(np.abs(gen["edit"] - gen["ref"]).mean()),
+                            "control_torch": float(np.abs(gen["ref"] - gen["none"]).mean()),
+                            "scale": float(np.abs(cr).mean())})
+                if sum(1 for r in out if p in r["case"]) >= n_cases:
+                    break
+        return out
 
     def measure_fig3(self, out_dir, jobs, meta):
         pidx = {p: k for k, p in enumerate(PARTS)}
@@ -538,7 +578,7 @@ class Results:
               "unnormalised features (`.npy`), `phase_out` adds the extractor's A, F, S, B [T, 5, 2] of the output "
               "(`.npz`); a failing job is reported with its index and the run goes on (exit status 1). The job "
               f"files of this run are kept in `{os.path.relpath(self.work, REPO_ROOT) if self.work.startswith(REPO_ROOT) else self.work}` with `--keep`.",
-              "- `ms/gen`: mean wall time of one `bpc batch` job (text embedding + generation + decode + writing the "
+              "- `ms/gen`: median wall time of one `bpc batch` job (text embedding + generation + decode + writing the "
               f".npy), 1 OpenMP thread, {self.batch.shards} concurrent process(es) on a shared machine: a "
               "latency indication, not a benchmark (see the AITS benchmarks for that).", ""]
         # Table 1
@@ -606,6 +646,18 @@ class Results:
                         L += [f"| {smp.upper()} | {meas} | {method} | " + " | ".join(
                             f"{slope(fr['curves'].get((meas, method, p), {})):.2f}" for p in PARTS) + " |"]
             L += [""]
+            xs = [(smp, r) for smp, fr in figs.items() for r in fr.get("xcheck", [])]
+            if xs:
+                L += ["**Cross-check with the PyTorch reference** (`bpc_ref.pipeline`, float32) on a few of the "
+                      "cases above: max |C++ - PyTorch| of the output features (edited and unedited), and the mean "
+                      "|change| of the features caused by the A x 2 edit (C++ and PyTorch) and by the control "
+                      "itself (PyTorch: control with the unedited phase vs no control); mean |feature| for scale.",
+                      "", "| backbone | case | max C++ - PyTorch | edit change (C++) | edit change (PyTorch) | "
+                      "control change (PyTorch) | mean abs feature |", "|---|---|---|---|---|---|---|"]
+                for smp, r in xs:
+                    L += [f"| {smp.upper()} | {r['case']} | {r['cpp_vs_torch']:.1e} | {r['edit_cpp']:.1e} | "
+                          f"{r['edit_torch']:.1e} | {r['control_torch']:.1e} | {r['scale']:.2f} |"]
+                L += [""]
             # locality
             L += ["## Locality: what the unedited parts do", "",
                   "Same runs as Fig. 3. Per edit of one part: RMS over frames and joints of the change of the "
@@ -625,12 +677,12 @@ class Results:
                         ch = {q: np.mean([c[q] for c, _ in v]) for q in PARTS}
                         lo = np.array([x for _, x in v])
                         lo = lo[np.isfinite(lo)]
-                        cells = [(f"**{ch[q]:.3f}**" if q == p else f"{ch[q]:.3f}") for q in PARTS]
+                        cells = [(f"**{num(ch[q])}**" if q == p else num(ch[q])) for q in PARTS]
                         lcell = f"{lo.mean():.2f} ± {lo.std():.2f}" if len(lo) else "-"
                         L += [f"| {PART_LABEL[p]} | {label} | " + " | ".join(cells) + f" | {lcell} |"]
                 if fr["seed"]:
                     ch = {q: np.mean([c[q] for c in fr["seed"]]) for q in PARTS}
-                    L += ["| (none) | new seed, no edit | " + " | ".join(f"{ch[q]:.3f}" for q in PARTS) + " | - |"]
+                    L += ["| (none) | new seed, no edit | " + " | ".join(num(ch[q]) for q in PARTS) + " | - |"]
                 L += [""]
         # observations
         L += ["## What the numbers say (automatic checks against the paper's claims)", ""]
@@ -639,7 +691,7 @@ class Results:
         for k, v in self.walls.items():
             L += [f"| {k} | {v:.1f} |"]
         L += [f"| **total** | **{total:.1f}** |", ""]
-        L += ["`bpc batch` calls:", "", "| call | jobs | failed | wall s | ms/job | processes |", "|---|---|---|---|---|---|"]
+        L += ["`bpc batch` calls:", "", "| call | jobs | failed | wall s | median ms/job | processes |", "|---|---|---|---|---|---|"]
         for c in self.batch.calls:
             L += [f"| {c['name']} | {c['jobs']} | {c['failed']} | {c['wall_s']:.1f} | {c['ms_per_job']:.2f} | "
                   f"{c['shards']} |"]
@@ -660,10 +712,13 @@ class Results:
             fa, fb = a["fid"], b["fid"]
             ra, rb = a["r_precision_top3"], b["r_precision_top3"]
             sig = abs(fa[0] - fb[0]) > fa[1] + fb[1]
-            verdict = ("worse (against the paper, where phase control improves FID)" if fb[0] > fa[0] else
-                       "better (the paper's direction)") if sig else "about the same (within the 95 % intervals)"
-            out.append(f"{what}: FID {fa[0]:.2f} -> {fb[0]:.2f} with phase control: {verdict}; "
-                       f"R@3 {ra[0]:.3f} -> {rb[0]:.3f}.")
+            verdict = ("**worse (against the paper, where phase control improves FID)**" if fb[0] > fa[0] else
+                       "better (the paper's direction)") if sig else "about the same (95 % intervals overlap)"
+            rsig = abs(ra[0] - rb[0]) > ra[1] + rb[1]
+            rverdict = ("**lower (against the paper, where phase control raises R-precision)**" if rb[0] < ra[0]
+                        else "higher (the paper's direction)") if rsig else "about the same"
+            out.append(f"{what}: with phase control (the real clip's own phase) FID {fa[0]:.2f} -> {fb[0]:.2f}: "
+                       f"{verdict}; R@3 {ra[0]:.3f} -> {rb[0]:.3f}: {rverdict}.")
         cmp("lcm", "lcm_control", "LCM")
         cmp("flow", "flow_control", "Flow")
         if "lcm" in r1 and "flow" in r1:
@@ -699,16 +754,42 @@ class Results:
                             flat[f"{smp.upper()} {meas} ({method})"].append(f"{PART_LABEL[p]} {sl:.2f}")
                         elif np.isfinite(sl) and 0.75 <= sl <= 1.3:
                             good += 1
+        for smp, fr in figs.items():
+            if not fr["seed"]:
+                continue
+            seed = {q: np.mean([c[q] for c in fr["seed"]]) for q in PARTS}
+            rel = []
+            for (p, label), v in fr["loc"].items():
+                if seed[p] > 0:
+                    rel.append(np.mean([c[p] for c, _ in v]) / seed[p])
+            if rel:
+                med = float(np.median(rel))
+                line = (f"{smp.upper()} edit sensitivity: an edit of one part changes that part's velocity by "
+                        f"{100 * med:.2g} % (median over parts and edits) of what a new seed changes.")
+                if med < 0.05:
+                    line += (" **The edits barely reach the output: the Phase ControlNet of this model responds "
+                             "to the control being present (the rows with and without control differ) but "
+                             "hardly to its content (A, F, S), so the response curves are flat, against "
+                             "the paper.**")
+                out.append(line)
         if figs:
             nf = sum(len(v) for v in flat.values())
             line = (f"Fig. 3 (paper: the measured ratio follows the commanded scale almost linearly within "
                     f"0.5-1.5): of {n} curves (backbone x measure x method x part; slope table above), {good} are "
                     f"near-proportional (slope 0.75-1.3) and {nf} are flat or weak (slope < 0.5).")
-            if flat:
+            if flat and nf == n:
+                line += (" **Every curve is flat, against the paper** (largest |slope| "
+                         f"{max(abs(float(x.rsplit(' ', 1)[1])) for v in flat.values() for x in v):.2f}).")
+            elif flat:
                 line += " **Flat / weak, against the paper: " + "; ".join(
                     f"{k}: {', '.join(v)}" for k, v in flat.items()) + ".**"
             out.append(line)
         return out
+
+
+def num(x: float) -> str:
+    """3 decimals, or 2 significant digits in e-notation below 0.01 (the locality table spans 1e-6 .. 1)."""
+    return f"{x:.3f}" if abs(x) >= 0.01 or x == 0 else f"{x:.1e}"
 
 
 def slope(cur: dict) -> float:
@@ -727,16 +808,16 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(REPO_ROOT, "docs", "results.md"))
     ap.add_argument("--weights", default=os.path.join(REPO_ROOT, "data", "evaluator"), help="evaluator weights")
     ap.add_argument("--work", default=os.path.join(REPO_ROOT, "runs", "results"), help="scratch (gitignored)")
-    ap.add_argument("--gen-sets", type=int, default=5, help="generated sets per row (repetition r uses r %% sets)")
+    ap.add_argument("--gen-sets", type=int, default=10, help="generated sets per row (repetition r uses r %% sets)")
     ap.add_argument("--repeats", type=int, default=M.REPEAT_TIMES)
     ap.add_argument("--mm-texts", type=int, default=100)
     ap.add_argument("--mm-gens", type=int, default=10)
     ap.add_argument("--fig-clips", type=int, default=40)
     ap.add_argument("--fig-seeds", type=int, default=2)
-    ap.add_argument("--fig-flow-clips", type=int, default=10,
+    ap.add_argument("--fig-flow-clips", type=int, default=20,
                     help="clips per part for the flow backbone's Fig. 3 / locality (the first of the LCM selection; "
                          "0 = LCM only)")
-    ap.add_argument("--gen-sets-slow", type=int, default=2, help="generated sets of the DDIM and flow rows")
+    ap.add_argument("--gen-sets-slow", type=int, default=3, help="generated sets of the DDIM and flow rows")
     ap.add_argument("--clips", type=int, default=0, help="development: only the first N test clips")
     ap.add_argument("--shards", type=int, default=min(2, os.cpu_count() or 1), help="concurrent bpc processes")
     ap.add_argument("--threads", type=int, default=1, help="OpenMP threads per bpc process")

@@ -579,7 +579,12 @@ def stage_control(args, cfg, backbone_kind):
         p.requires_grad_(False)
     cn = PhaseControlNet(controlnet_cfg(cfg, gdim))
     cn.init_from_backbone(backbone)
-    opt = adamw(cn.parameters(), tc["lr"])
+    # The phase path (phase encoder + control MLP) starts from scratch while the trunk starts from the
+    # backbone: it gets a larger learning rate so that it develops within a short run.
+    fresh = [p for n, p in cn.named_parameters() if n.startswith(("phase_encoder.", "cond_mlp_"))]
+    trunk = [p for n, p in cn.named_parameters() if not n.startswith(("phase_encoder.", "cond_mlp_"))]
+    opt = torch.optim.AdamW([{"params": trunk, "lr": tc["lr"]},
+                             {"params": fresh, "lr": tc["lr"] * tc.get("phase_lr_mult", 1.0)}], weight_decay=1e-4)
     name = "control-" + backbone_kind
     st = Stage(args, name, {"controlnet": cn}, opt, tc["steps"], warmup=tc["warmup"])
     sched = DDPMSchedule()
