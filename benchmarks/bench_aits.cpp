@@ -164,6 +164,20 @@ struct Flops {
 // The machine's rate at n threads: n threads each running their own single-threaded Eigen products at the same
 // time (aggregate GFLOP/s; this is how the pipeline uses the cores), best of three shapes. Eigen's own
 // multi-threaded GEMM on one product is printed too, for reference.
+// GFLOP/s of repeated [m, k] x [k, n] Eigen products on this thread for about `seconds` (after 3 warm-ups).
+double gemm_gflops(int m, int k, int n, double seconds) {
+  bpc::Mat a = bpc::Mat::Random(m, k), b = bpc::Mat::Random(k, n), c(m, n);
+  for (int i = 0; i < 3; ++i) c.noalias() = a * b;
+  long iters = 0;
+  const auto t0 = Clock::now();
+  double el = 0;
+  while ((el = ms_since(t0)) < seconds * 1000.0) {
+    c.noalias() = a * b;
+    ++iters;
+  }
+  return 2.0 * m * k * n * iters / (el * 1e-3) * 1e-9;
+}
+
 double sgemm_rate(int threads, double seconds, double* eigen_mt) {
   struct S {
     int m, k, n;
@@ -177,29 +191,11 @@ double sgemm_rate(int threads, double seconds, double* eigen_mt) {
 #ifdef _OPENMP
       omp_set_num_threads(1);
 #endif
-      bpc::Mat a = bpc::Mat::Random(s.m, s.k), b = bpc::Mat::Random(s.k, s.n), c(s.m, s.n);
-      for (int i = 0; i < 3; ++i) c.noalias() = a * b;
-      long iters = 0;
-      const auto t0 = Clock::now();
-      double el = 0;
-      while ((el = ms_since(t0)) < seconds * 1000.0 / 6) {
-        c.noalias() = a * b;
-        ++iters;
-      }
-      total += 2.0 * s.m * s.k * s.n * iters / (el * 1e-3) * 1e-9;
+      total += gemm_gflops(s.m, s.k, s.n, seconds / 6);
     }
     best = std::max(best, total);
     Eigen::setNbThreads(threads);
-    bpc::Mat a = bpc::Mat::Random(s.m, s.k), b = bpc::Mat::Random(s.k, s.n), c(s.m, s.n);
-    for (int i = 0; i < 3; ++i) c.noalias() = a * b;
-    long iters = 0;
-    const auto t0 = Clock::now();
-    double el = 0;
-    while ((el = ms_since(t0)) < seconds * 1000.0 / 6) {
-      c.noalias() = a * b;
-      ++iters;
-    }
-    best_mt = std::max(best_mt, 2.0 * s.m * s.k * s.n * iters / (el * 1e-3) * 1e-9);
+    best_mt = std::max(best_mt, gemm_gflops(s.m, s.k, s.n, seconds / 6));
     Eigen::setNbThreads(0);
   }
   if (eigen_mt) *eigen_mt = best_mt;

@@ -357,6 +357,32 @@ int cmd_inspect(const Args& a) {
   return 0;
 }
 
+// Runs a subcommand and maps its errors to the exit status: usage errors (UsageError, or
+// std::invalid_argument where `invalid_argument_is_usage`: `bpc batch`'s parser) -> 2 with a pointer to
+// `help`, library errors -> 1, anything else -> 1 as an internal error.
+template <class F>
+int run_reporting_errors(const char* help, bool invalid_argument_is_usage, F&& f) {
+  try {
+    return f();
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "bpc: %s\n(run '%s' for usage)\n", e.msg.c_str(), help);
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    if (!invalid_argument_is_usage) {
+      std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
+      return 1;
+    }
+    std::fprintf(stderr, "bpc: %s\n(run '%s' for usage)\n", e.what(), help);
+    return 2;
+  } catch (const bpc::Error& e) {
+    std::fprintf(stderr, "bpc: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
+    return 1;
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -366,18 +392,7 @@ int main(int argc, char** argv) {
         std::fputs(bpc_cli::kBatchUsage, stdout);
         return 0;
       }
-    try {
-      return bpc_cli::cmd_batch(argc, argv, batch_model_dir);
-    } catch (const std::invalid_argument& e) {
-      std::fprintf(stderr, "bpc: %s\n(run 'bpc batch --help' for usage)\n", e.what());
-      return 2;
-    } catch (const bpc::Error& e) {
-      std::fprintf(stderr, "bpc: error: %s\n", e.what());
-      return 1;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
-      return 1;
-    }
+    return run_reporting_errors("bpc batch --help", true, [&] { return bpc_cli::cmd_batch(argc, argv, batch_model_dir); });
   }
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
@@ -390,21 +405,12 @@ int main(int argc, char** argv) {
       return 0;
     }
   }
-  try {
+  return run_reporting_errors("bpc --help", false, [&] {
     const Args a = parse_args(argc, argv);
     if (a.command == "generate") return cmd_generate(a);
     if (a.command == "phase") return cmd_phase(a);
     if (a.command == "inspect") return cmd_inspect(a);
     std::printf("bpc %s\n", bpc::version());
     return 0;
-  } catch (const UsageError& e) {
-    std::fprintf(stderr, "bpc: %s\n(run 'bpc --help' for usage)\n", e.msg.c_str());
-    return 2;
-  } catch (const bpc::Error& e) {
-    std::fprintf(stderr, "bpc: error: %s\n", e.what());
-    return 1;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "bpc: internal error: %s\n", e.what());
-    return 1;
-  }
+  });
 }
