@@ -78,8 +78,10 @@ WeightMap edited_weights(const Golden& g, const std::string& prefix,
 // ============================================================================================ MotionVAE
 
 // Encoder (3-block encoder + final norm + projection) and decoder (3 decoder blocks + final layer): tol 1e-5.
-TEST(GoldenModels, MotionVAE) {
-  Golden g("model_vae");
+// Run for both latent layouts (model_vae: MLD's global tokens; model_vae_aligned: time-aligned tokens).
+static void check_vae_golden(const char* name) {
+  SCOPED_TRACE(name);
+  Golden g(name);
   WeightMap w = g.weights();
   MotionVAE vae(config_of(g), w);
   w.finish();
@@ -116,18 +118,44 @@ TEST(GoldenModels, MotionVAE) {
   EXPECT_THROW(vae.encode(Mat::Zero(0, 10), mu, logvar, ws), Error);
 }
 
+TEST(GoldenModels, MotionVAE) { check_vae_golden("model_vae"); }
+TEST(GoldenModels, MotionVAETimeAligned) { check_vae_golden("model_vae_aligned"); }
+
+// The interpolation matrix: rows sum to 1, token centres map to that token alone, the pooling rows sum to 1.
+TEST(Models, TimeAlignmentMatrix) {
+  Mat a, p;
+  bpc::model::time_alignment(8, 4, false, a);  // tokens at frames 0.5, 2.5, 4.5, 6.5
+  ASSERT_EQ(a.rows(), 8);
+  ASSERT_EQ(a.cols(), 4);
+  for (int t = 0; t < 8; ++t) EXPECT_NEAR(a.row(t).sum(), 1.0f, 1e-6f);
+  EXPECT_FLOAT_EQ(a(0, 0), 1.0f);   // before the first centre: clamped to token 0
+  EXPECT_FLOAT_EQ(a(7, 3), 1.0f);   // after the last centre: token 3
+  EXPECT_FLOAT_EQ(a(1, 0), 0.75f);  // frame 1 lies a quarter of the way from token 0 (0.5) to token 1 (2.5)
+  EXPECT_FLOAT_EQ(a(1, 1), 0.25f);
+  bpc::model::time_alignment(8, 4, true, p);
+  ASSERT_EQ(p.rows(), 4);
+  ASSERT_EQ(p.cols(), 8);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(p.row(i).sum(), 1.0f, 1e-6f);
+  EXPECT_GT(p(1, 2), p(1, 0));  // a token's window favours its own segment
+  bpc::model::time_alignment(1, 4, false, a);  // one frame, more tokens than frames: still a convex combination
+  EXPECT_NEAR(a.row(0).sum(), 1.0f, 1e-6f);
+}
+
 TEST(Models, VaeAllocatesNothingAfterFirstCall) {
-  Golden g("model_vae");
-  MotionVAE vae(config_of(g), g.weights());
-  MotionVAE::Workspace ws;
-  Mat mu, logvar, y;
-  const Mat x = g.in("x"), z = g.in("z");
-  auto run = [&] {
-    vae.encode(x, mu, logvar, ws);
-    vae.decode(z, 7, y, ws);
-  };
-  run();
-  EXPECT_EQ(count_mallocs(run), 0);
+  for (const char* name : {"model_vae", "model_vae_aligned"}) {
+    SCOPED_TRACE(name);
+    Golden g(name);
+    MotionVAE vae(config_of(g), g.weights());
+    MotionVAE::Workspace ws;
+    Mat mu, logvar, y;
+    const Mat x = g.in("x"), z = g.in("z");
+    auto run = [&] {
+      vae.encode(x, mu, logvar, ws);
+      vae.decode(z, 7, y, ws);
+    };
+    run();
+    EXPECT_EQ(count_mallocs(run), 0);
+  }
 }
 
 TEST(Models, LoadErrorsNameTheProblem) {
@@ -482,15 +510,16 @@ double best_ms(F&& f, int reps) {
 // and prints the time of one forward (best of a few; no assertion on time).
 TEST(Models, ShippedSizeTimings) {
   const nlohmann::json vae_cfg = {{"nfeats", 257}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
-                                  {"n_layers", 5}, {"n_latent", 8}, {"latent_dim", 16}, {"max_frames", 196}};
+                                  {"n_layers", 5}, {"n_latent", 16}, {"latent_dim", 16}, {"max_frames", 196},
+                                  {"time_aligned", true}};
   const nlohmann::json text_cfg = {{"vocab_size", 600}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
                                    {"n_layers", 3}, {"max_words", 24}, {"text_dim", 64}};
-  nlohmann::json den_cfg = {{"n_latent", 8}, {"latent_dim", 16}, {"d_model", 96}, {"n_heads", 4},
+  nlohmann::json den_cfg = {{"n_latent", 16}, {"latent_dim", 16}, {"d_model", 96}, {"n_heads", 4},
                             {"ff_size", 192}, {"n_layers", 9}, {"text_dim", 64}, {"time_dim", 96},
                             {"guidance_dim", 96}};
   const nlohmann::json cn_cfg = {{"denoiser", den_cfg}, {"cond_hidden", 96},
                                  {"phase_encoder", {{"phase_dim", 20}, {"channels", {64, 64}}, {"kernel", 3},
-                                                    {"n_latent", 8}, {"latent_dim", 16}}}};
+                                                    {"n_latent", 16}, {"latent_dim", 16}}}};
   nlohmann::json parts;
   const int sizes[5] = {12, 12, 12, 12, 15};
   int at = 193;
@@ -510,7 +539,7 @@ TEST(Models, ShippedSizeTimings) {
   const PhaseExtractor ext(cfg(pe_cfg), WeightMap::synthetic(5));
 
   const int T = 196;
-  const Mat feats = Mat::Random(T, 257), z = Mat::Random(8, 16), text = Mat::Random(1, 64), P = Mat::Random(T, 20);
+  const Mat feats = Mat::Random(T, 257), z = Mat::Random(vae_cfg["n_latent"].get<int>(), vae_cfg["latent_dim"].get<int>()), text = Mat::Random(1, 64), P = Mat::Random(T, 20);
   MotionVAE::Workspace vws;
   TextEncoder::Workspace tws;
   Denoiser::Workspace dws;

@@ -250,3 +250,27 @@ class TestShippedEvaluator(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestCheckMotion(unittest.TestCase):
+    """bpc_ref.check_motion on synthetic trajectories with known answers."""
+
+    def test_waving_hand_and_walking_root(self):
+        from bpc_ref import check_motion as K
+        joints = ["Hips", "Hand_L", "Hand_R", "Foot_L", "Foot_R"]
+        fps, T = 20.0, 100
+        t = np.arange(T) / fps
+        p = np.zeros((T, len(joints), 3))
+        p[:, 0, 2] = 1.2 * t                       # root walks along +Z at 1.2 m/s
+        p[:, 1:] += p[:, :1]                       # everything else rides along
+        p[:, 2, 0] += 0.2 * np.sin(2 * np.pi * 1.5 * t)  # right hand: 20 cm amplitude at 1.5 Hz
+        p[:, 3, 1] = 0.05 * (1 + np.sin(2 * np.pi * 1.0 * t))  # left foot lifts 5 cm at 1 Hz
+        s = K.summarise(p, joints, fps)
+        self.assertAlmostEqual(s["speed_mps"], 1.2, places=6)
+        self.assertAlmostEqual(s["travel_m"], 1.2 * (T - 1) / fps, places=6)
+        self.assertAlmostEqual(s["Hand_R_osc_cm"], 100 * 0.2 / np.sqrt(2), delta=0.5)  # std of a sine
+        self.assertAlmostEqual(s["Hand_R_hz"], 1.5, delta=fps / T)
+        self.assertLess(s["Hand_L_osc_cm"], 1e-9)
+        self.assertAlmostEqual(s["Foot_L_lift_cm"], 100 * 0.05 / np.sqrt(2), delta=0.3)
+        self.assertAlmostEqual(s["Foot_L_hz"], 1.0, delta=fps / T)
+        self.assertLess(s["Foot_R_lift_cm"], 1e-9)

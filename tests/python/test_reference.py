@@ -109,15 +109,36 @@ class ModelTests(unittest.TestCase):
         self.assertTrue(torch.equal(den(z, t, e, residuals=res), den(z, t, e)))
 
     def test_vae_masked_padding_matches_unpadded(self):
-        torch.manual_seed(0)
-        vae = MotionVAE(dict(nfeats=10, d_model=16, n_heads=4, ff_size=32, n_layers=3, n_latent=2, latent_dim=4,
-                             max_frames=40)).eval()
-        x = torch.randn(1, 20, 10)
-        mu, _ = vae.encode(x)
-        xp = torch.cat([x, torch.zeros(1, 5, 10)], 1)
-        mask = torch.arange(25)[None] < 20
-        mu_p, _ = vae.encode(xp, mask)
-        self.assertTrue(torch.allclose(mu, mu_p, atol=1e-6))
+        for aligned in (False, True):
+            with self.subTest(time_aligned=aligned):
+                torch.manual_seed(0)
+                vae = MotionVAE(dict(nfeats=10, d_model=16, n_heads=4, ff_size=32, n_layers=3, n_latent=3,
+                                     latent_dim=4, max_frames=40, time_aligned=aligned)).eval()
+                x = torch.randn(1, 20, 10)
+                mu, _ = vae.encode(x)
+                xp = torch.cat([x, torch.zeros(1, 5, 10)], 1)
+                mask = torch.arange(25)[None] < 20
+                mu_p, _ = vae.encode(xp, mask)
+                self.assertTrue(torch.allclose(mu, mu_p, atol=1e-6))
+                # decoding a padded batch: each clip's valid frames equal its own decode
+                z = torch.randn(2, 3, 4)
+                mask2 = torch.arange(25)[None] < torch.tensor([[25], [20]])
+                y = vae.decode(z, 25, mask2)
+                self.assertTrue(torch.allclose(y[1, :20], vae.decode(z[1:], 20)[0], atol=1e-5))
+                self.assertTrue(torch.equal(y[1, 20:], torch.zeros(5, 10)))
+
+    def test_time_alignment_is_a_convex_interpolation(self):
+        from bpc_ref.models import time_alignment, time_pooling
+        for frames, n in ((196, 16), (40, 16), (7, 3), (1, 4), (3, 8)):
+            a, p = time_alignment(frames, n), time_pooling(frames, n)
+            self.assertEqual(tuple(a.shape), (frames, n))
+            self.assertTrue(torch.allclose(a.sum(1), torch.ones(frames, dtype=a.dtype)))
+            self.assertTrue(torch.allclose(p.sum(1)[p.sum(1) > 0], torch.ones(1, dtype=p.dtype)))
+            self.assertTrue(bool((a >= 0).all()))
+        # a frame at a token centre takes that token alone: 8 frames, 4 tokens -> centres at 0.5, 2.5, ...
+        a = time_alignment(8, 4)
+        self.assertAlmostEqual(float(a[1, 0]), 0.75)
+        self.assertAlmostEqual(float(a[1, 1]), 0.25)
 
     def test_pool_and_windows(self):
         x = torch.arange(10.0)[None]

@@ -3,7 +3,7 @@ fixed seed (every parameter random, the zero-initialised ControlNet layers inclu
 float32-representable weights and inputs, float64 reference outputs.
 
 Registered into bpc_ref.golden (EXTRA_MODULES); regenerate with
-    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden --only model_vae model_text model_tokenize \
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden --only model_vae model_vae_aligned model_text model_tokenize \
         model_denoiser model_controlnet model_phase_extractor
 
 Each file stores the component's config as JSON text in the int64 array "in.config_json" (UTF-8 bytes), so
@@ -39,24 +39,34 @@ PAE_CFG = {"parts": PAE_PARTS, "with_offset": False, "pae": {"hidden": 4, "chann
 VOCAB_WORDS = ["a", "person", "walks", "forward", "waves", "arm", "the", "slowly", "kicks", "jumps"]
 
 
-@case("model_vae")
-def _vae():
-    g = generator("model_vae")
-    vae = randomize_(MotionVAE(VAE_CFG), g)
-    n, ld = VAE_CFG["n_latent"], VAE_CFG["latent_dim"]
-    x = randn(g, 1, 9, VAE_CFG["nfeats"])
+def _vae_case(name, cfg):
+    g = generator(name)
+    vae = randomize_(MotionVAE(cfg), g)
+    n, ld = cfg["n_latent"], cfg["latent_dim"]
+    x = randn(g, 1, 9, cfg["nfeats"])
     mu, logvar = vae.encode(x)
-    x_max = randn(g, 1, VAE_CFG["max_frames"], VAE_CFG["nfeats"])
+    x_max = randn(g, 1, cfg["max_frames"], cfg["nfeats"])
     mu_max, _ = vae.encode(x_max)
     z = randn(g, 1, n, ld)
-    out = {**weights(vae), "in.config_json": config_array(VAE_CFG), "in.x": f32(x[0]), "in.x_max": f32(x_max[0]),
+    out = {**weights(vae), "in.config_json": config_array(cfg), "in.x": f32(x[0]), "in.x_max": f32(x_max[0]),
            "in.z": f32(z[0]), "out.mu": f64(mu[0]), "out.logvar": f64(logvar[0]), "out.mu_max": f64(mu_max[0]),
            "out.decoded": f64(vae.decode(z, 7)[0]),
-           "out.decoded_max": f64(vae.decode(z, VAE_CFG["max_frames"])[0]),
+           "out.decoded_max": f64(vae.decode(z, cfg["max_frames"])[0]),
            "out.decoded_1": f64(vae.decode(z, 1)[0])}
     out["w.latent_mean"] = f32(randn(g, n, ld, scale=0.3))
     out["w.latent_std"] = f32(randn(g, n, ld, scale=0.1).abs() + 0.5)
     return out
+
+
+@case("model_vae")
+def _vae():
+    return _vae_case("model_vae", VAE_CFG)
+
+
+@case("model_vae_aligned")
+def _vae_aligned():
+    """The time-aligned latent layout (window-pooled distribution tokens, interpolated frame queries)."""
+    return _vae_case("model_vae_aligned", dict(VAE_CFG, time_aligned=True))
 
 
 @case("model_text")

@@ -4,6 +4,7 @@ and the body-part periodic autoencoders (phase extractors).
 Every size comes from a config dict (the same dict that is exported as JSON beside the weights).
 Parameter names are the weight format; the C++ side (include/bpc/model/) reads the same names.
 """
+import functools
 import math
 import re
 
@@ -21,12 +22,47 @@ def _table(n, d, std=0.02):
 # --------------------------------------------------------------------------------------------------
 # Motion VAE (MLD-style, latent = n_latent tokens x latent_dim)
 # --------------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1024)
+def time_alignment(n_frames, n_latent):
+    """Linear interpolation matrix [n_frames, n_latent] from n_latent evenly spaced latent tokens to frames.
+
+    Token i sits at frame (i + 0.5) * n_frames / n_latent - 0.5 (the centres of n_latent equal segments;
+    align_corners=False), frames beyond the first/last centre take that token. Rows sum to 1. The C++ twin is
+    bpc::model::time_alignment (include/bpc/model/vae.hpp)."""
+    w = torch.zeros(n_frames, n_latent, dtype=torch.float64)
+    for t in range(n_frames):
+        u = min(max((t + 0.5) * n_latent / n_frames - 0.5, 0.0), n_latent - 1.0)
+        i0 = int(math.floor(u))
+        i1 = min(i0 + 1, n_latent - 1)
+        f = u - i0
+        w[t, i0] += 1.0 - f
+        w[t, i1] += f
+    return w
+
+
+@functools.lru_cache(maxsize=1024)
+def time_pooling(n_frames, n_latent):
+    """[n_latent, n_frames]: the transpose of time_alignment with rows normalised to sum 1 (a triangular
+    window average of the frames around each token's centre)."""
+    p = time_alignment(n_frames, n_latent).t()
+    return p / p.sum(1, keepdim=True).clamp(min=1e-12)
+
+
 class MotionVAE(nn.Module):
-    """cfg keys: nfeats, d_model, n_heads, ff_size, n_layers, n_latent, latent_dim, max_frames."""
+    """cfg keys: nfeats, d_model, n_heads, ff_size, n_layers, n_latent, latent_dim, max_frames, and optional
+    time_aligned (default False).
+
+    time_aligned = False is MLD's layout: the latent tokens are global, the decoder's frame queries are
+    positions only. That small model plateaus at the per-clip mean pose (docs/models.md). time_aligned = True
+    places latent token i at the centre of the i-th of n_latent equal segments of the clip: the encoder's
+    distribution tokens start from a triangular-window average of their segment's frame embeddings, and the
+    decoder's frame queries start from the linear interpolation of the latent memory at their time, so
+    both directions see local content from the first step. Same tensors and names in both layouts."""
 
     def __init__(self, cfg, dropout=0.1):
         super().__init__()
         self.cfg = dict(cfg)
+        self.time_aligned = bool(cfg.get("time_aligned", False))
         d, n = cfg["d_model"], cfg["n_latent"]
         self.skel_embedding = nn.Linear(cfg["nfeats"], d)
         self.global_motion_token = _table(2 * n, d, 1.0)
@@ -49,6 +85,10 @@ class MotionVAE(nn.Module):
         h = self.skel_embedding(x)
         tokens = torch.cat([self.global_motion_token[None].expand(b, -1, -1), h], dim=1)
         tokens = tokens + self.query_pos_encoder[None, : 2 * n + t]
+        if self.time_aligned:
+            pooled = torch.einsum("bnt,btd->bnd", self._pooling(b, t, mask, h.dtype), h)
+            # mu token i and logvar token i both start from segment i's frames
+            tokens = torch.cat([tokens[:, : 2 * n] + torch.cat([pooled, pooled], dim=1), tokens[:, 2 * n:]], dim=1)
         pad = None
         if mask is not None:
             pad = torch.cat([torch.zeros(b, 2 * n, dtype=torch.bool, device=x.device), ~mask], dim=1)
@@ -62,11 +102,31 @@ class MotionVAE(nn.Module):
         d = self.cfg["d_model"]
         mem = self.decoder_latent_proj(z) + self.mem_pos[None]
         queries = self.query_pos_decoder[None, :n_frames].expand(b, -1, -1)
+        if self.time_aligned:
+            align = self._alignment(b, n_frames, mask, mem.dtype)
+            queries = queries + torch.einsum("btn,bnd->btd", align, mem)
         pad = None if mask is None else ~mask
         h = self.decoder(queries, memory=mem, key_padding_mask=pad)
         out = self.final_layer(h)
         if mask is not None:
             out = out * mask[..., None].to(out.dtype)
+        return out
+
+    def _lengths(self, b, t, mask):
+        return [t] * b if mask is None else [int(v) for v in mask.sum(1)]
+
+    def _alignment(self, b, t, mask, dtype):
+        """[B, t, n]: per clip, time_alignment over its valid frames (rows of padded frames are zero)."""
+        out = torch.zeros(b, t, self.cfg["n_latent"], dtype=dtype)
+        for j, length in enumerate(self._lengths(b, t, mask)):
+            out[j, :length] = time_alignment(length, self.cfg["n_latent"]).to(dtype)
+        return out
+
+    def _pooling(self, b, t, mask, dtype):
+        """[B, n, t]: per clip, time_pooling over its valid frames (padded frames get zero weight)."""
+        out = torch.zeros(b, self.cfg["n_latent"], t, dtype=dtype)
+        for j, length in enumerate(self._lengths(b, t, mask)):
+            out[j, :, :length] = time_pooling(length, self.cfg["n_latent"]).to(dtype)
         return out
 
 

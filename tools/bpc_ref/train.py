@@ -182,7 +182,7 @@ def load_final(args, name):
 def stage_vae(args, cfg):
     tc = cfg["train"]["vae"]
     data = MotionData(args.cache, "train")
-    vae = MotionVAE(cfg["vae"])
+    vae = MotionVAE(cfg["vae"], dropout=tc.get("dropout", 0.1))
     opt = adamw(vae.parameters(), tc["lr"])
     st = Stage(args, "vae", {"vae": vae}, opt, tc["steps"], warmup=200)
     rng = random.Random(1234 + st.step)

@@ -79,8 +79,10 @@ inline void check_shape(const MatRef& m, std::int64_t rows, std::int64_t cols, c
 struct VaeConfig {
   std::int64_t nfeats = 0, d_model = 0, n_heads = 0, ff_size = 0, n_layers = 0, n_latent = 0, latent_dim = 0,
                max_frames = 0;
+  bool time_aligned = false;  ///< latent token i covers the i-th of n_latent equal segments (see MotionVAE)
   static VaeConfig from(const Config& c) {
     VaeConfig v;
+    v.time_aligned = c.bool_or("time_aligned", false);
     v.nfeats = detail::positive(c, "nfeats");
     v.d_model = detail::positive(c, "d_model");
     v.n_heads = detail::positive(c, "n_heads");

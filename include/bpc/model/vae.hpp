@@ -1,6 +1,8 @@
 // bpc/model/vae.hpp - the MLD-style motion VAE (bpc_ref.models.MotionVAE) at batch size 1.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "bpc/core/config.hpp"
@@ -12,8 +14,42 @@
 
 namespace bpc::model {
 
+/// The time-aligned latent layout's interpolation matrix, written into `w` as [n_frames, n_latent]: token i
+/// sits at frame (i + 0.5) * n_frames / n_latent - 0.5, each frame linearly interpolates its two nearest
+/// tokens (clamped at the ends), rows sum to 1. With pooling = true it writes the transpose with rows
+/// normalised to sum 1 ([n_latent, n_frames], the encoder's window average). Twin of
+/// bpc_ref.models.time_alignment / time_pooling; computed in double like the reference.
+inline void time_alignment(std::int64_t n_frames, std::int64_t n_latent, bool pooling, Mat& w) {
+  if (pooling) {
+    w.setZero(n_latent, n_frames);
+  } else {
+    w.setZero(n_frames, n_latent);
+  }
+  for (std::int64_t t = 0; t < n_frames; ++t) {
+    double u = (static_cast<double>(t) + 0.5) * static_cast<double>(n_latent) / static_cast<double>(n_frames) - 0.5;
+    u = std::min(std::max(u, 0.0), static_cast<double>(n_latent - 1));
+    const auto i0 = static_cast<std::int64_t>(std::floor(u));
+    const std::int64_t i1 = std::min<std::int64_t>(i0 + 1, n_latent - 1);
+    const double f = u - static_cast<double>(i0);
+    (pooling ? w(i0, t) : w(t, i0)) += static_cast<float>(1.0 - f);
+    (pooling ? w(i1, t) : w(t, i1)) += static_cast<float>(f);
+  }
+  if (pooling) {
+    for (std::int64_t i = 0; i < n_latent; ++i) {
+      double sum = 0.0;
+      for (std::int64_t t = 0; t < n_frames; ++t) sum += w(i, t);
+      w.row(i) *= static_cast<float>(1.0 / std::max(sum, 1e-12));
+    }
+  }
+}
+
 /// Motion VAE: encoder (distribution tokens + frames -> skip transformer encoder -> mu, logvar tokens) and
 /// decoder (learned frame queries cross-attending to the latent tokens -> features).
+///
+/// Two latent layouts (config key `time_aligned`, default false): MLD's global tokens, or time-aligned
+/// tokens, where distribution token i (mu and logvar) starts from the window average of segment i's frame
+/// embeddings and each frame query starts from the interpolated latent memory at its time
+/// (time_alignment). The tensors are the same in both.
 ///
 /// Tensors (names as models.MotionVAE): skel_embedding, global_motion_token [2n, d], query_pos_encoder
 /// [max_frames + 2n, d], encoder.*, latent_proj, decoder_latent_proj, mem_pos [n, d], query_pos_decoder
@@ -31,6 +67,8 @@ class MotionVAE {
     Mat h;       ///< [T, d]
     Mat dist;    ///< [2n, latent_dim]
     Mat mem;     ///< decoder memory [n, d]
+    Mat align;   ///< time-aligned layout: pooling [n, T] (encoder) / interpolation [T, n] (decoder)
+    Mat pooled;  ///< encoder: [n, d]
   };
   struct Workspace {
     Buffers enc, dec;
@@ -69,6 +107,14 @@ class MotionVAE {
     ws.tokens.topRows(2 * n) = global_motion_token_;
     ws.tokens.bottomRows(t) = ws.h;
     ws.tokens += query_pos_encoder_.topRows(2 * n + t);
+    if (c_.time_aligned) {
+      nn::serial([&] {
+        time_alignment(t, n, /*pooling=*/true, ws.align);
+        ws.pooled.noalias() = ws.align * ws.h;
+        ws.tokens.topRows(n) += ws.pooled;         // mu tokens
+        ws.tokens.middleRows(n, n) += ws.pooled;   // logvar tokens
+      });
+    }
     encoder_.forward_(ws.tokens, nullptr, nullptr, nullptr, nullptr, nullptr, ws.st);
     latent_proj_.forward(ws.tokens.topRows(2 * n), ws.dist);
     mu = ws.dist.topRows(n);
@@ -87,6 +133,12 @@ class MotionVAE {
     });
     ws.tokens.resize(n_frames, c_.d_model);
     ws.tokens = query_pos_decoder_.topRows(n_frames);  // zero queries + positions
+    if (c_.time_aligned) {
+      nn::serial([&] {
+        time_alignment(n_frames, c_.n_latent, /*pooling=*/false, ws.align);
+        ws.tokens.noalias() += ws.align * ws.mem;  // + the latent memory interpolated at each frame
+      });
+    }
     decoder_.forward_(ws.tokens, &ws.mem, nullptr, nullptr, nullptr, nullptr, ws.st);  // row-parallel
     nn::serial([&] { final_layer_.forward(ws.tokens, features); });
   }
