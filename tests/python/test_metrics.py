@@ -274,3 +274,10 @@ class TestCheckMotion(unittest.TestCase):
         self.assertAlmostEqual(s["Foot_L_lift_cm"], 100 * 0.05 / np.sqrt(2), delta=0.3)
         self.assertAlmostEqual(s["Foot_L_hz"], 1.0, delta=fps / T)
         self.assertLess(s["Foot_R_lift_cm"], 1e-9)
+        self.assertAlmostEqual(s["straightness"], 1.0, places=6)
+        # the 1.5 Hz wave survives the 0.75 Hz high-pass; a slow 0.2 Hz raise of the left hand does not
+        self.assertAlmostEqual(s["Hand_R_fast_cm"], s["Hand_R_osc_cm"], delta=1.0)
+        p[:, 1, 1] += 0.3 * np.sin(2 * np.pi * 0.2 * t)
+        s = K.summarise(p, joints, fps)
+        self.assertGreater(s["Hand_L_osc_cm"], 15.0)
+        self.assertLess(s["Hand_L_fast_cm"], 0.2 * s["Hand_L_osc_cm"])

@@ -5,9 +5,11 @@
 Each file is the C++ CLI's `--json` output (`bpc generate ... --json FILE`). For each motion and for the
 held-out TEST clips of the given content label (dataset cache, `--cache`), it prints:
 
-- travel: root path length on the ground plane (m) and mean speed (m/s);
+- travel: root path length on the ground plane (m), mean speed (m/s) and straightness (net displacement /
+  path length: 1 = a straight line);
 - for each hand and foot: oscillation = temporal std of its root-relative position (cm, the norm over the
-  three axes), and its dominant frequency (Hz, peak of the spectrum of the detrended root-relative
+  three axes), fast = the same after subtracting a 1/FAST_HZ-second moving average (cm: waving and
+  stepping, not a slow raise), and its dominant frequency (Hz, peak of the spectrum of the detrended root-relative
   trajectory, largest-variance axis);
 - foot lift: temporal std of each foot's height above the ground (cm).
 
@@ -20,6 +22,16 @@ import json
 import numpy as np
 
 END_EFFECTORS = ("Hand_L", "Hand_R", "Foot_L", "Foot_R")
+FAST_HZ = 0.75  # below: raising / lowering a hand, turning; above: waving, stepping
+
+
+def high_pass(x, fps, cutoff=FAST_HZ):
+    """x [T, ...] minus its centred moving average over 1/cutoff seconds (edges replicated): what is left is
+    the motion faster than about `cutoff` Hz."""
+    w = max(1, int(round(fps / cutoff)))
+    pad = np.concatenate([np.repeat(x[:1], w // 2, 0), x, np.repeat(x[-1:], w - 1 - w // 2, 0)], 0)
+    c = np.cumsum(np.concatenate([np.zeros_like(x[:1]), pad], 0), axis=0)
+    return x - (c[w:] - c[:-w]) / w
 
 
 def dominant_hz(x, fps):
@@ -39,12 +51,15 @@ def summarise(positions, joints, fps):
     p = np.asarray(positions, dtype=np.float64)
     root = p[:, 0]
     step = np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1)
+    net = float(np.linalg.norm(root[-1, [0, 2]] - root[0, [0, 2]]))
     out = {"frames": p.shape[0], "travel_m": float(step.sum()),
-           "speed_mps": float(step.sum() / max(1, p.shape[0] - 1) * fps)}
+           "speed_mps": float(step.sum() / max(1, p.shape[0] - 1) * fps),
+           "straightness": net / max(float(step.sum()), 1e-9)}
     for name in END_EFFECTORS:
         rel = p[:, joints.index(name)] - root
         var = rel.var(axis=0)
         out[name + "_osc_cm"] = float(100 * np.sqrt(var.sum()))
+        out[name + "_fast_cm"] = float(100 * np.sqrt(high_pass(rel, fps).var(axis=0).sum())) if len(rel) >= 8 else 0.0
         out[name + "_hz"] = dominant_hz(rel[:, int(np.argmax(var))], fps)
     for name in ("Foot_L", "Foot_R"):
         out[name + "_lift_cm"] = float(100 * p[:, joints.index(name), 1].std())
@@ -59,7 +74,8 @@ def real_summaries(cache, split, content, joints, fps):
 
 
 def table(rows):
-    keys = ["travel_m", "speed_mps"] + [e + s for e in END_EFFECTORS for s in ("_osc_cm", "_hz")] + \
+    keys = ["travel_m", "speed_mps", "straightness"] + \
+        [e + s for e in END_EFFECTORS for s in ("_osc_cm", "_fast_cm", "_hz")] + \
         ["Foot_L_lift_cm", "Foot_R_lift_cm"]
     lines = ["| motion | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     for label, r in rows:

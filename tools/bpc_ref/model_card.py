@@ -41,6 +41,9 @@ def main(argv=None):
         total += r["wall_min"]
         loss = ", ".join("%s %.4g" % kv for kv in r["losses"].items())
         print("| %s | %d | %.1f | %s |" % (s, r["steps"], r["wall_min"], loss))
+    vae_eval = os.path.join(args.run, "vae_eval.txt")  # written by scripts/train_all.sh (bpc_ref.evaluate_vae)
+    if os.path.exists(vae_eval):
+        shutil.copy(vae_eval, os.path.join(logs, "vae_eval.json"))
     print("\nsum of stage wall times: %.1f min (stages run two at a time, see scripts/train_all.sh)" % total)
 
 
