@@ -7,15 +7,20 @@ bpc=${1:-build}/bpc
 out=data/model/figures
 tmp=$(mktemp -d)
 mkdir -p "$out"
-render() {  # name title args...
+render() {  # name title args...   (RENDER_TRACE=joints: joint traces instead of a strip)
   local name=$1 title=$2; shift 2
   "$bpc" generate "$@" --json "$tmp/$name.json" > /dev/null
-  PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render "$tmp/$name.json" "$out/$name.png" --title "$title"
+  PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render "$tmp/$name.json" "$out/$name.png" --title "$title" \
+    ${RENDER_TRACE:+--trace "$RENDER_TRACE"}
 }
 render wave_lcm "waves with the right hand (lcm)" --text "a person waves with the right hand" --frames 100 --seed 7
 render walk_lcm "walks forward (lcm)" --text "a person walks forward" --frames 100 --seed 7
 render walk_flow "walks forward (flow)" --text "a person walks forward" --frames 100 --seed 7 --sampler flow
 render wave_lcm_A15 "waves, right_arm.A*=1.5" --text "a person waves with the right hand" --frames 100 --seed 7 --edit right_arm.A*=1.5
 render walk_lcm_F05 "walks, legs.F*=0.5" --text "a person walks forward" --frames 100 --seed 7 --edit legs.F*=0.5
+RENDER_TRACE=Hand_L,Hand_R render wave_flow_hands "waves with the right hand (flow): hand traces" \
+  --text "a person waves with the right hand" --frames 120 --seed 7 --sampler flow
+RENDER_TRACE=Foot_L,Foot_R render walk_flow_feet "walks forward (flow): foot traces" \
+  --text "a person walks forward" --frames 120 --seed 7 --sampler flow
 rm -rf "$tmp"
 ls -la "$out"

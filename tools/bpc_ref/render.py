@@ -63,9 +63,39 @@ def render_strip(positions: np.ndarray, parents: Sequence[int], path_png: str, n
     plt.close(fig)
 
 
+def render_traces(positions: np.ndarray, names: Sequence[str], joints: Sequence[str], path_png: str, fps: float,
+                  title: Optional[str] = None):
+    """Root-relative x, y, z of the named joints against time (s), one panel per joint: shows waving and
+    stepping that a strip of 8 frames cannot (a wave period is ~10 frames)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    P = np.asarray(positions, dtype=np.float64)
+    t = np.arange(P.shape[0]) / fps
+    fig, axes = plt.subplots(1, len(joints), figsize=(3.2 * len(joints), 2.6), squeeze=False, sharey=True)
+    for ax, name in zip(axes[0], joints):
+        if name not in names:
+            raise ValueError("unknown joint %r (the motion has %s)" % (name, ", ".join(names)))
+        rel = P[:, list(names).index(name)] - P[:, 0]
+        for k, (axis, col) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
+            ax.plot(t, 100 * (rel[:, k] - rel[:, k].mean()), color=col, lw=1, label=axis)
+        ax.set_title(name, fontsize=8)
+        ax.set_xlabel("s", fontsize=7)
+        ax.tick_params(labelsize=6)
+    axes[0, 0].set_ylabel("root-relative, minus mean (cm)", fontsize=7)
+    axes[0, 0].legend(fontsize=6)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=80)
+    plt.close(fig)
+
+
 def main(argv=None):
-    """Render a motion written by `bpc generate --json` to a PNG strip:
-        PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render motion.json out.png [--title TEXT] [--frames 8]"""
+    """Render a motion written by `bpc generate --json` to a PNG strip (or, with --trace, joint traces):
+        PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render motion.json out.png [--title TEXT] [--frames 8]
+            [--trace Hand_L,Hand_R]"""
     import argparse
     import json
     ap = argparse.ArgumentParser(description=main.__doc__)
@@ -73,9 +103,14 @@ def main(argv=None):
     ap.add_argument("png")
     ap.add_argument("--title", default=None)
     ap.add_argument("--frames", type=int, default=8)
+    ap.add_argument("--trace", default=None, help="comma-separated joints: plot their traces instead of a strip")
     args = ap.parse_args(argv)
     with open(args.motion_json) as f:
         m = json.load(f)
+    if args.trace:
+        P = np.asarray(m["positions"], dtype=np.float64).reshape(m["n_frames"], len(m["joints"]), 3)
+        render_traces(P, m["joints"], args.trace.split(","), args.png, float(m["fps"]), title=args.title)
+        return
     render_strip(np.asarray(m["positions"], dtype=np.float64).reshape(m["n_frames"], len(m["joints"]), 3),
                  m["parents"], args.png, n_frames=args.frames, title=args.title, names=m["joints"])
 
