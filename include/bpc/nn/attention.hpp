@@ -114,17 +114,25 @@ class MultiheadAttention {
   // attend() for one thread: heads in turn, one [tq, tk] score buffer.
   void attend_serial(const MatRef& q, const MatRef& k, const MatRef& v, const Mask* mask, Mat& y, Mat& sc,
                      RowScratch& s) const {
-    const Eigen::Index tq = q.rows(), tk = k.rows(), dh = d_ / h_;
-    const float scale = 1.0f / std::sqrt(static_cast<float>(dh));
-    s.ctx.resize(tq, d_);
-    sc.resize(tq, tk);
-    for (std::int64_t h = 0; h < h_; ++h) {
-      sc.noalias() = q.middleCols(h * dh, dh) * k.middleCols(h * dh, dh).transpose();
-      softmax_rows_(sc, scale, mask);
-      s.ctx.middleCols(h * dh, dh).noalias() = sc * v.middleCols(h * dh, dh);
-    }
-    y.resize(tq, d_);
-    y.noalias() = s.ctx * w_out_;
+    s.ctx.resize(q.rows(), d_);
+    for (std::int64_t h = 0; h < h_; ++h) attend_head(q, k, v, mask, h, sc, s.ctx);
+    project_out(s.ctx, y);
+  }
+
+  // Head h: sc = softmax(q_h k_h^T / sqrt(dh)) (masked keys excluded), ctx's columns of head h = sc v_h.
+  void attend_head(const MatRef& q, const MatRef& k, const MatRef& v, const Mask* mask, std::int64_t h, Mat& sc,
+                   Mat& ctx) const {
+    const Eigen::Index dh = d_ / h_;
+    sc.resize(q.rows(), k.rows());
+    sc.noalias() = q.middleCols(h * dh, dh) * k.middleCols(h * dh, dh).transpose();
+    softmax_rows_(sc, 1.0f / std::sqrt(static_cast<float>(dh)), mask);
+    ctx.middleCols(h * dh, dh).noalias() = sc * v.middleCols(h * dh, dh);
+  }
+
+  // y = ctx W_out + b_out (the output projection after the heads).
+  void project_out(const Mat& ctx, Mat& y) const {
+    y.resize(ctx.rows(), d_);
+    y.noalias() = ctx * w_out_;
     y.rowwise() += b_out_;
   }
 
@@ -137,7 +145,6 @@ class MultiheadAttention {
                 mask->size(), " entries for ", tk, " keys");
     if (static_cast<std::int64_t>(s.scores.size()) != h_) s.scores.resize(h_);
     s.ctx.resize(tq, d_);
-    const float scale = 1.0f / std::sqrt(static_cast<float>(dh));
     // A throw inside an OpenMP region would terminate: validate the mask before the parallel loop.
     if (mask) {
       bool any = false;
@@ -145,16 +152,8 @@ class MultiheadAttention {
       BPC_CHECK(any, "MultiheadAttention: every key is masked");
     }
 #pragma omp parallel for schedule(static) if (h_ > 1 && tq * tk * dh > 32768)
-    for (std::int64_t h = 0; h < h_; ++h) {
-      Mat& sc = s.scores[h];
-      sc.resize(tq, tk);
-      sc.noalias() = q.middleCols(h * dh, dh) * k.middleCols(h * dh, dh).transpose();
-      softmax_rows_(sc, scale, mask);
-      s.ctx.middleCols(h * dh, dh).noalias() = sc * v.middleCols(h * dh, dh);
-    }
-    y.resize(tq, d_);
-    y.noalias() = s.ctx * w_out_;
-    y.rowwise() += b_out_;
+    for (std::int64_t h = 0; h < h_; ++h) attend_head(q, k, v, mask, h, s.scores[h], s.ctx);
+    project_out(s.ctx, y);
   }
 };
 
