@@ -140,6 +140,78 @@ class ModelTests(unittest.TestCase):
         self.assertAlmostEqual(float(a[1, 0]), 0.75)
         self.assertAlmostEqual(float(a[1, 1]), 0.25)
 
+    def test_time_invariant_layout_token_counts_and_centres(self):
+        from bpc_ref.models import latent_tokens, time_alignment
+        self.assertEqual([latent_tokens(t, 25, 8) for t in (1, 8, 9, 60, 120, 196)], [1, 1, 2, 8, 15, 25])
+        self.assertEqual(latent_tokens(60, 16, 0), 16)  # the old layout: always n_latent
+        # fixed duration: the token centres sit at 3.5, 11.5, ... whatever the clip length
+        for frames in (60, 196):
+            n = latent_tokens(frames, 25, 8)
+            a = time_alignment(frames, n, 8)
+            self.assertEqual(float(a[3, 0]), 1.0)  # frame 3 is (before) the first centre 3.5
+            self.assertAlmostEqual(float(a[11, 1]), 0.9375)  # frame 11: u = 11.5 / 8 - 0.5 = 0.9375
+        with self.assertRaises(ValueError):  # n_latent must be the count at max_frames
+            MotionVAE(dict(nfeats=4, d_model=8, n_heads=2, ff_size=8, n_layers=1, n_latent=4, latent_dim=2,
+                           max_frames=40, time_aligned=True, frames_per_token=8))
+
+    def test_time_invariant_batch_equals_each_clip(self):
+        """A padded batch of clips with different token counts gives each clip what it gives alone (VAE encode
+        and decode, denoiser, ControlNet, phase encoder)."""
+        torch.manual_seed(0)
+        vae = MotionVAE(dict(nfeats=10, d_model=16, n_heads=4, ff_size=32, n_layers=3, n_latent=5, latent_dim=4,
+                             max_frames=40, time_aligned=True, frames_per_token=8)).eval()
+        lens = [40, 17]
+        x = torch.randn(2, 40, 10)
+        mask = torch.arange(40)[None] < torch.tensor(lens)[:, None]
+        mu, _ = vae.encode(x, mask)
+        self.assertEqual(tuple(mu.shape), (2, 5, 4))
+        mu1, _ = vae.encode(x[1:, :17])
+        self.assertEqual(mu1.shape[1], 3)
+        self.assertTrue(torch.allclose(mu[1, :3], mu1[0], atol=1e-5))
+        self.assertTrue(torch.equal(mu[1, 3:], torch.zeros(2, 4)))
+        y = vae.decode(mu, 40, mask)
+        self.assertTrue(torch.allclose(y[1, :17], vae.decode(mu1, 17)[0], atol=1e-5))
+        with self.assertRaises(ValueError):
+            vae.decode(mu1, 40)  # 3 tokens cannot decode 40 frames
+        dcfg = dict(DCFG, n_latent=5)
+        den = Denoiser(dcfg).eval()
+        cn = PhaseControlNet({"denoiser": dcfg, "cond_hidden": 16,
+                              "phase_encoder": {"phase_dim": 20, "channels": [8], "kernel": 3, "n_latent": 5,
+                                                "latent_dim": 8, "frames_per_token": 8}}).eval()
+        cn.init_from_backbone(den)
+        for lin in cn.controlnet_blocks:
+            torch.nn.init.normal_(lin.weight, std=0.1)
+        z, t, e = torch.randn(2, 5, 8), torch.tensor([500.0, 500.0]), torch.randn(2, 8)
+        tmask = vae.token_mask(lens, 5)
+        phase = torch.randn(2, 40, 20)
+        phase[1, 17:] = 0
+        ctrl = cn.control_embedding(phase, torch.tensor(lens))
+        ctrl1 = cn.control_embedding(phase[1:, :17], torch.tensor([17]))
+        self.assertTrue(torch.allclose(ctrl[1, :3], ctrl1[0], atol=1e-5))
+        res = cn(z, t, e, ctrl, tmask=tmask)
+        out = den(z, t, e, residuals=res, tmask=tmask)
+        res1 = cn(z[1:, :3], t[1:], e[1:], ctrl1)
+        out1 = den(z[1:, :3], t[1:], e[1:], residuals=res1)
+        self.assertTrue(torch.allclose(out[1, :3], out1[0], atol=1e-5))
+
+    def test_pae_without_norm_follows_amplitude(self):
+        """DeepPhase's LayerNorm over the window makes A blind to the motion's amplitude; norm 'none' does not."""
+        from bpc_ref.models import PeriodicAutoencoder
+        torch.manual_seed(0)
+        x = torch.randn(3, 6, 41)
+        for norm, follows in (("layer", False), ("none", True)):
+            pae = PeriodicAutoencoder(dict(in_channels=6, hidden=8, channels=2, window=41, fps=20, norm=norm))
+            with torch.no_grad():
+                pae.enc_conv1.bias.zero_()
+                pae.enc_conv2.bias.zero_()
+                a1 = pae.parameters_of(pae.latent(x))[0]
+                a2 = pae.parameters_of(pae.latent(2 * x))[0]
+            ratio = float((a2 / a1).mean())
+            if follows:
+                self.assertAlmostEqual(ratio, 2.0, delta=0.3)
+            else:
+                self.assertAlmostEqual(ratio, 1.0, delta=1e-3)
+
     def test_pool_and_windows(self):
         x = torch.arange(10.0)[None]
         self.assertTrue(torch.allclose(adaptive_avg_pool(x, 3), torch.tensor([[1.5, 4.5, 7.5]])))

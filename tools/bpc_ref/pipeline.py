@@ -1,8 +1,9 @@
 """Reference generation pipeline on an exported model directory (data/model): the numbers the C++ library
 must reproduce.
 
-Noise convention (shared with C++): rng = Rng(seed); z_T = rng.normal(n_latent * latent_dim) reshaped
-[n_latent, latent_dim]; each LCM re-noising then draws the next n_latent * latent_dim normals.
+Noise convention (shared with C++): rng = Rng(seed); z_T = rng.normal(n * latent_dim) reshaped
+[n, latent_dim] with n = the VAE's token count for the requested frames (n_latent unless the VAE's
+frames_per_token is set); each LCM re-noising then draws the next n * latent_dim normals.
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.pipeline --text "a person walks forward" --frames 120 --seed 7 \
         [--sampler lcm|ddim|flow] [--png out.png]
@@ -95,8 +96,7 @@ class Model:
     def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None):
         """emb [text_dim]; phase: manifold [n_frames, D] or None. Returns normalised features [T, nfeats]."""
         s = self.meta["sampling"]
-        vcfg = self.meta["components"]["vae"]["config"]
-        n, ld = vcfg["n_latent"], vcfg["latent_dim"]
+        n, ld = self.vae.tokens_for(n_frames), self.vae.cfg["latent_dim"]
         rng = Rng(seed)
         z = torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld)
         emb = emb.to(self.dtype)[None]
@@ -135,7 +135,7 @@ class Model:
             z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero), z, steps or s["flow_steps"], g)
         else:
             raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
-        z = z * self.latent_std + self.latent_mean
+        z = z * self.latent_std[:n] + self.latent_mean[:n]
         return self.vae.decode(z, n_frames)[0]
 
     def denormalise(self, feats_norm):

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet
+from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, latent_tokens
 from .phase import PhaseExtractor, PARTS, manifold
 from .schedule import DDPMSchedule, lcm_boundary
 
@@ -183,6 +183,7 @@ def stage_vae(args, cfg):
     tc = cfg["train"]["vae"]
     data = MotionData(args.cache, "train")
     vae = MotionVAE(cfg["vae"], dropout=tc.get("dropout", 0.1))
+    feet = FootLoss(data)
     opt = adamw(vae.parameters(), tc["lr"])
     st = Stage(args, "vae", {"vae": vae}, opt, tc["steps"], warmup=200)
     rng = random.Random(1234 + st.step)
@@ -196,12 +197,13 @@ def stage_vae(args, cfg):
         rec = vae.decode(z, x.shape[1])
         l_rec = F.smooth_l1_loss(rec, x)
         kl = 0.5 * torch.mean(mu ** 2 + logvar.exp() - 1 - logvar)
-        loss = l_rec + tc["kl_weight"] * kl
+        l_foot = feet.skating(rec, x)
+        loss = l_rec + tc["kl_weight"] * kl + tc.get("foot_weight", 0.0) * l_foot
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(vae.parameters(), 1.0)
         opt.step()
-        st.tick({"loss": loss.item(), "rec": l_rec.item(), "kl": kl.item(), "T": x.shape[1]})
+        st.tick({"loss": loss.item(), "rec": l_rec.item(), "kl": kl.item(), "foot": l_foot.item(), "T": x.shape[1]})
     if st.done():
         vae.eval()
         st.extra["latent_mean"], st.extra["latent_std"] = latent_stats(vae, data)
@@ -211,23 +213,62 @@ def stage_vae(args, cfg):
         st.save()
 
 
+class FootLoss:
+    """MDM-style foot-skating term on decoded features: the decoded velocity of the foot joints (Foot_L,
+    Toes_L, Foot_R, Toes_R; local_vel, m/frame) on frames where the real clip's foot contact is on, as a
+    mean absolute speed in units of the contact threshold (sqrt(0.002) m/frame)."""
+
+    FOOT_JOINTS = (15, 16, 19, 20)   # data/skeleton.json "foot_contact" order
+    VEL0, CONTACT0 = 184, 247        # feature slices (docs/data.md)
+
+    def __init__(self, data):
+        self.cols = torch.tensor([self.VEL0 + 3 * j + c for j in self.FOOT_JOINTS for c in range(3)])
+        self.mean = torch.from_numpy(data.mean)
+        self.std = torch.from_numpy(data.std)
+        self.scale = math.sqrt(0.002)
+
+    def skating(self, rec, x):
+        vel = (rec[..., self.cols] * self.std[self.cols] + self.mean[self.cols]).reshape(*rec.shape[:2], 4, 3)
+        contact = (x[..., self.CONTACT0:self.CONTACT0 + 4] * self.std[self.CONTACT0:self.CONTACT0 + 4]
+                   + self.mean[self.CONTACT0:self.CONTACT0 + 4]) > 0.5
+        speed = vel.norm(dim=-1) / self.scale
+        c = contact.to(speed.dtype)
+        return (speed * c).sum() / c.sum().clamp(min=1.0)
+
+
 @torch.no_grad()
 def encode_all(vae, data, batch=32):
-    """mu, logvar [N, n_latent, latent_dim] of every clip (whole clips, masks for padding)."""
+    """mu, logvar [N, n_latent, latent_dim] and token mask [N, n_latent] of every clip (whole clips, masks for
+    padding; a time-invariant VAE gives a clip fewer tokens than n_latent: the rest are zero and masked)."""
     vae.eval()
+    n = vae.cfg["n_latent"]
     mus, lvs = [], []
     order = list(range(len(data)))
     for i in range(0, len(order), batch):
         x, mask, _ = data.padded(order[i:i + batch])
         mu, lv = vae.encode(x, mask)
-        mus.append(mu)
-        lvs.append(lv)
-    return torch.cat(mus), torch.cat(lvs)
+        pad = (0, 0, 0, n - mu.shape[1])
+        mus.append(F.pad(mu, pad))
+        lvs.append(F.pad(lv, pad))
+    tmask = vae.token_mask(data.lengths, n)
+    return torch.cat(mus), torch.cat(lvs), tmask
 
 
 def latent_stats(vae, data):
-    mu, _ = encode_all(vae, data)
-    return mu.mean(0), mu.std(0).clamp(min=1e-3)
+    """Per-token statistics [n_latent, latent_dim]; a time-invariant VAE shares one statistic per channel over
+    every valid token (repeated over the rows), so that no token position is special."""
+    mu, _, tmask = encode_all(vae, data)
+    if not vae.fpt:
+        return mu.mean(0), mu.std(0).clamp(min=1e-3)
+    v = mu[tmask]  # [n_valid, latent_dim]
+    n = mu.shape[1]
+    return v.mean(0).expand(n, -1).clone(), v.std(0).clamp(min=1e-3).expand(n, -1).clone()
+
+
+def masked_mse(pred, target, tmask):
+    """Mean squared error over the valid latent tokens (tmask [B, n] True = valid)."""
+    m = tmask[..., None].to(pred.dtype)
+    return (((pred - target) ** 2) * m).sum() / (m.sum() * pred.shape[-1]).clamp(min=1.0)
 
 
 class LatentSet:
@@ -242,20 +283,27 @@ class LatentSet:
             p.requires_grad_(False)
         self.mean, self.std = ck["latent_mean"], ck["latent_std"]
         cache = os.path.join(args.run, "latents.pt")
-        if os.path.exists(cache) and torch.load(cache)["n"] == len(data):
+        if os.path.exists(cache) and torch.load(cache)["n"] == len(data) and "tmask" in torch.load(cache):
             c = torch.load(cache)
-            self.mu, self.logvar = c["mu"], c["logvar"]
+            self.mu, self.logvar, self.tmask = c["mu"], c["logvar"], c["tmask"]
         else:
-            self.mu, self.logvar = encode_all(self.vae, data)
-            torch.save({"n": len(data), "mu": self.mu, "logvar": self.logvar}, cache)
+            self.mu, self.logvar, self.tmask = encode_all(self.vae, data)
+            torch.save({"n": len(data), "mu": self.mu, "logvar": self.logvar, "tmask": self.tmask}, cache)
 
     def sample(self, idx):
-        mu, lv = self.mu[idx], self.logvar[idx]
+        """Normalised z [B, n, latent_dim] and token mask [B, n] of clips idx, n = the largest token count among
+        them (rows past a clip's own count are zero and masked)."""
+        tmask = self.tmask[idx]
+        n = int(tmask.sum(1).max())
+        tmask = tmask[:, :n]
+        mu, lv = self.mu[idx][:, :n], self.logvar[idx][:, :n]
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * lv)
-        return (z - self.mean) / self.std
+        z = (z - self.mean[:n]) / self.std[:n]
+        return z * tmask[..., None].to(z.dtype), tmask
 
     def decode(self, z_norm, n_frames, mask=None):
-        return self.vae.decode(z_norm * self.std + self.mean, n_frames, mask)
+        n = z_norm.shape[1]
+        return self.vae.decode(z_norm * self.std[:n] + self.mean[:n], n_frames, mask)
 
 
 class Captions:
@@ -338,12 +386,12 @@ def stage_denoiser(args, cfg):
     while not st.done() and not st.out_of_time():
         st.set_lr()
         idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
-        z0 = lat.sample(idx)
+        z0, tmask = lat.sample(idx)
         emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
         t = torch.randint(0, 1000, (len(idx),))
         noise = torch.randn_like(z0)
         zt = sched.add_noise(z0, noise, t)
-        loss = F.mse_loss(den(zt, t.float(), emb), noise)
+        loss = masked_mse(den(zt, t.float(), emb, tmask=tmask), noise, tmask)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(den.parameters(), 1.0)
@@ -415,7 +463,7 @@ def stage_lcm(args, cfg):
         st.set_lr()
         b = tc["batch"]
         idx = [rng.randrange(len(data)) for _ in range(b)]
-        z0 = lat.sample(idx)
+        z0, tmask = lat.sample(idx)
         emb = pick_embeddings(embs, idx, rng)
         n = torch.randint(1, 1000 // k + 1, (b,))
         t = n * k - 1                       # 99, 199, ..., 999
@@ -423,10 +471,10 @@ def stage_lcm(args, cfg):
         w = lc["w_min"] + (lc["w_max"] - lc["w_min"]) * torch.rand(b)
         zt = sched.add_noise(z0, torch.randn_like(z0), t)
         cs, co = boundary(t)
-        pred = co * x0_of(zt, student(zt, t.float(), emb, w), t) + cs * zt
+        pred = co * x0_of(zt, student(zt, t.float(), emb, w, tmask=tmask), t) + cs * zt
         with torch.no_grad():
-            eps_c = teacher(zt, t.float(), emb)
-            eps_u = teacher(zt, t.float(), torch.zeros_like(emb))
+            eps_c = teacher(zt, t.float(), emb, tmask=tmask)
+            eps_u = teacher(zt, t.float(), torch.zeros_like(emb), tmask=tmask)
             x0_c, x0_u = x0_of(zt, eps_c, t), x0_of(zt, eps_u, t)
             x0 = x0_c + w[:, None, None] * (x0_c - x0_u)
             eps = eps_c + w[:, None, None] * (eps_c - eps_u)
@@ -434,10 +482,11 @@ def stage_lcm(args, cfg):
             z_prev = ap.sqrt() * x0 + (1 - ap).sqrt() * eps
             z_prev = torch.where((t - k < 0)[:, None, None], x0, z_prev)
             cs_p, co_p = boundary(t_prev)
-            target = co_p * x0_of(z_prev, ema(z_prev, t_prev.float(), emb, w), t_prev) + cs_p * z_prev
+            target = co_p * x0_of(z_prev, ema(z_prev, t_prev.float(), emb, w, tmask=tmask), t_prev) + cs_p * z_prev
             target = torch.where((t - k < 0)[:, None, None], x0, target)
         c = lc["huber_c"]
-        loss = (torch.sqrt((pred - target) ** 2 + c * c) - c).mean()
+        m = tmask[..., None].to(pred.dtype)
+        loss = ((torch.sqrt((pred - target) ** 2 + c * c) - c) * m).sum() / (m.sum() * pred.shape[-1])
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
@@ -465,12 +514,12 @@ def stage_flow(args, cfg):
     while not st.done() and not st.out_of_time():
         st.set_lr()
         idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
-        z0 = lat.sample(idx)
+        z0, tmask = lat.sample(idx)
         emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
         t = torch.rand(len(idx))
         noise = torch.randn_like(z0)
         zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
-        loss = F.mse_loss(flow(zt, 1000 * t, emb), noise - z0)
+        loss = masked_mse(flow(zt, 1000 * t, emb, tmask=tmask), noise - z0, tmask)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(flow.parameters(), 1.0)
@@ -482,8 +531,9 @@ def stage_flow(args, cfg):
 def phase_cfg(cfg):
     skel = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))
     return {"parts": part_feature_indices(skel), "with_offset": cfg["phase"]["with_offset"],
-            "pae": {"hidden": cfg["phase"]["hidden"], "channels": cfg["phase"]["channels"],
-                    "window": cfg["phase"]["window"], "fps": cfg["fps"]}}
+            "pae": dict({"hidden": cfg["phase"]["hidden"], "channels": cfg["phase"]["channels"],
+                         "window": cfg["phase"]["window"], "fps": cfg["fps"]},
+                        **({"norm": cfg["phase"]["norm"]} if "norm" in cfg["phase"] else {}))}
 
 
 def stage_pae(args, cfg):
@@ -547,8 +597,10 @@ def controlnet_cfg(cfg, guidance_dim):
     cc = cfg["controlnet"]
     phase_dim = len(PARTS) * cfg["phase"]["channels"] * (3 if cfg["phase"]["with_offset"] else 2)
     return {"denoiser": denoiser_cfg(cfg, guidance_dim), "cond_hidden": cc["cond_hidden"],
-            "phase_encoder": {"phase_dim": phase_dim, "channels": cc["phase_channels"], "kernel": cc["kernel"],
-                              "n_latent": cfg["vae"]["n_latent"], "latent_dim": cfg["vae"]["latent_dim"]}}
+            "phase_encoder": dict({"phase_dim": phase_dim, "channels": cc["phase_channels"], "kernel": cc["kernel"],
+                                   "n_latent": cfg["vae"]["n_latent"], "latent_dim": cfg["vae"]["latent_dim"]},
+                                  **({"frames_per_token": cfg["vae"]["frames_per_token"]}
+                                     if cfg["vae"].get("frames_per_token") else {}))}
 
 
 def stage_control(args, cfg, backbone_kind):
