@@ -356,3 +356,70 @@ TEST(Skeleton, JsonOutput) {
   bad.positions.pop_back();
   EXPECT_THROW(motion_to_json(bad, s), Error);
 }
+
+// ---- foot lock (skeleton/foot_lock.hpp) ---------------------------------------------------------------------
+namespace {
+// A standing motion whose whole body glides +2 cm per frame in x; the left foot (Foot_L, Toes_L) is flagged in
+// contact on frames [0, 15), the right foot on [10, 30).
+Motion gliding_motion(const Skeleton& s, int T, std::vector<bool>& contacts) {
+  Motion m(T, s.n_joints(), s.fps);
+  m.offsets = s.offsets;
+  std::vector<glm::dvec3> root(T);
+  for (int t = 0; t < T; ++t) root[t] = glm::dvec3(0.02 * t, 0.9, 0.0);
+  m.positions = fk(s.parents, root, m.rotations, m.offsets);
+  double lowest = 1e9;
+  for (int k : s.contact_joints) lowest = std::min(lowest, m.pos(0, k).y);
+  for (auto& p : m.positions) p.y -= lowest - 0.01;  // feet 1 cm above the floor
+  contacts.assign(static_cast<size_t>(T) * 4, false);
+  for (int t = 0; t < T; ++t) {
+    contacts[t * 4 + 0] = contacts[t * 4 + 1] = t < 15;
+    contacts[t * 4 + 2] = contacts[t * 4 + 3] = t >= 10;
+  }
+  return m;
+}
+}  // namespace
+
+TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
+  const Skeleton& s = skeleton();
+  std::vector<bool> contacts;
+  Motion m = gliding_motion(s, 30, contacts);
+  const Motion before = m;
+  foot_lock(m, s, contacts);
+  const int foot_l = s.contact_joints[0];
+  // away from the smoothing window's edges the planted left foot stays where it was at frame 0 ...
+  for (int t = 3; t < 12; ++t) EXPECT_NEAR(m.pos(t, foot_l).x, before.pos(0, foot_l).x, 1e-9) << "frame " << t;
+  // the right foot lands at frame 10 without moving the body and stays there while the left one lifts
+  const int foot_r = s.contact_joints[2];
+  for (int t = 12; t < 28; ++t) EXPECT_NEAR(m.pos(t, foot_r).x, m.pos(10, foot_r).x, 1e-9) << "frame " << t;
+  EXPECT_NEAR(m.pos(10, foot_r).x, before.pos(0, foot_r).x, 1e-9);
+  // ... and every joint of a frame moved by the same offset (rotations and bone lengths untouched)
+  for (int t = 0; t < 30; ++t) {
+    const glm::dvec3 d = m.pos(t, 0) - before.pos(t, 0);
+    EXPECT_NEAR(d.y, 0.0, 1e-12);
+    for (int j = 1; j < s.n_joints(); ++j) EXPECT_NEAR(glm::length(m.pos(t, j) - before.pos(t, j) - d), 0.0, 1e-12);
+  }
+  // without contacts nothing moves; with the feet flagged but high above the floor nothing moves either
+  Motion free = before;
+  foot_lock(free, s, std::vector<bool>(contacts.size(), false));
+  EXPECT_EQ(free.positions, before.positions);
+  Motion high = before;
+  for (auto& p : high.positions) p.y += 0.5;
+  const Motion high_before = high;
+  foot_lock(high, s, contacts);
+  EXPECT_EQ(high.positions, high_before.positions);
+  EXPECT_THROW(foot_lock(m, s, std::vector<bool>(7, true)), Error);
+}
+
+TEST(FootLock, LiftsFeetOutOfTheFloor) {
+  const Skeleton& s = skeleton();
+  std::vector<bool> contacts;
+  Motion m = gliding_motion(s, 10, contacts);
+  for (auto& p : m.positions) p.y -= 0.05;  // 4 cm below the floor
+  FootLockOptions opt;
+  foot_lock(m, s, std::vector<bool>(contacts.size(), false), opt);
+  for (int t = 0; t < 10; ++t) {
+    double lowest = 1e9;
+    for (int k : s.contact_joints) lowest = std::min(lowest, m.pos(t, k).y);
+    EXPECT_NEAR(lowest, 0.0, 1e-12);
+  }
+}

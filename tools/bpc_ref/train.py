@@ -236,21 +236,31 @@ class FootLoss:
         return (speed * c).sum() / c.sum().clamp(min=1.0)
 
 
+def pad_clips(feats):
+    """List of [T_i, F] -> (x [B, Tmax, F] zero-padded, mask [B, Tmax], lengths [B])."""
+    lens = torch.tensor([f.shape[0] for f in feats])
+    x = torch.zeros(len(feats), int(lens.max()), feats[0].shape[1])
+    for j, f in enumerate(feats):
+        x[j, : f.shape[0]] = f
+    return x, torch.arange(x.shape[1])[None] < lens[:, None], lens
+
+
 @torch.no_grad()
 def encode_all(vae, data, batch=32):
-    """mu, logvar [N, n_latent, latent_dim] and token mask [N, n_latent] of every clip (whole clips, masks for
-    padding; a time-invariant VAE gives a clip fewer tokens than n_latent: the rest are zero and masked)."""
+    """mu, logvar [N, n_latent, latent_dim] and token mask [N, n_latent] of every clip of `data` (a MotionData or
+    a list of normalised feature tensors; whole clips, masks for padding; a time-invariant VAE gives a clip
+    fewer tokens than n_latent: the rest are zero and masked)."""
     vae.eval()
+    feats = data.feats if hasattr(data, "feats") else data
     n = vae.cfg["n_latent"]
     mus, lvs = [], []
-    order = list(range(len(data)))
-    for i in range(0, len(order), batch):
-        x, mask, _ = data.padded(order[i:i + batch])
+    for i in range(0, len(feats), batch):
+        x, mask, _ = pad_clips(feats[i:i + batch])
         mu, lv = vae.encode(x, mask)
         pad = (0, 0, 0, n - mu.shape[1])
         mus.append(F.pad(mu, pad))
         lvs.append(F.pad(lv, pad))
-    tmask = vae.token_mask(data.lengths, n)
+    tmask = vae.token_mask([f.shape[0] for f in feats], n)
     return torch.cat(mus), torch.cat(lvs), tmask
 
 
@@ -293,10 +303,14 @@ class LatentSet:
     def sample(self, idx):
         """Normalised z [B, n, latent_dim] and token mask [B, n] of clips idx, n = the largest token count among
         them (rows past a clip's own count are zero and masked)."""
-        tmask = self.tmask[idx]
+        return self.sample_from(self.mu, self.logvar, self.tmask, idx)
+
+    def sample_from(self, mu, logvar, tmask, idx):
+        """As sample, from any posterior table (e.g. the augmented Stage II targets)."""
+        tmask = tmask[idx]
         n = int(tmask.sum(1).max())
         tmask = tmask[:, :n]
-        mu, lv = self.mu[idx][:, :n], self.logvar[idx][:, :n]
+        mu, lv = mu[idx][:, :n], logvar[idx][:, :n]
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * lv)
         z = (z - self.mean[:n]) / self.std[:n]
         return z * tmask[..., None].to(z.dtype), tmask
@@ -584,12 +598,31 @@ def frozen_extractor(args, cfg):
 
 
 @torch.no_grad()
-def reference_phases(ext, data, with_offset):
-    """Phase manifold of every clip, per frame: list of [T, phase_dim]."""
+def reference_phases(ext, feats, with_offset):
+    """Phase manifold of every clip (list of normalised features), per frame: list of [T, phase_dim]."""
     out = []
-    for f in data.feats:
+    for f in feats:
         params = ext.extract(f[None])
         out.append(manifold({k: v[0] for k, v in params.items()}, with_offset))
+    return out
+
+
+def augmented_targets(args, tc, data, ext, lat, with_b):
+    """Phase-edit augmented Stage II targets (augment.build_augmented), cached in the run folder: src (clip
+    whose captions they keep), phase (frozen extractor, list of [T, D]), VAE posterior mu / logvar / tmask."""
+    path = os.path.join(args.run, "augmented.pt")
+    if os.path.exists(path):
+        return torch.load(path)
+    from .augment import build_augmented
+    t0 = time.time()
+    items = build_augmented(data, ext, per_clip=tc.get("aug_per_clip", 2), seed=tc.get("aug_seed", 0))
+    feats = [it["feats"] for it in items]
+    mu, logvar, tmask = encode_all(lat.vae, feats)
+    out = {"src": [it["src"] for it in items], "edits": [(it["group"], it["kind"], it["value"]) for it in items],
+           "phase": reference_phases(ext, feats, with_b), "mu": mu, "logvar": logvar, "tmask": tmask}
+    torch.save(out, path)
+    print("[augment] %d targets from %d clips in %.1f min" % (len(items), len(data), (time.time() - t0) / 60),
+          flush=True)
     return out
 
 
@@ -616,8 +649,20 @@ def stage_control(args, cfg, backbone_kind):
     if os.path.exists(ref_cache):
         refs = torch.load(ref_cache)
     else:
-        refs = reference_phases(ext, data, with_b)
+        refs = reference_phases(ext, data.feats, with_b)
         torch.save(refs, ref_cache)
+    # Phase-edit augmentation (tools/bpc_ref/augment.py): targets whose phase the caption does not imply.
+    # Pool = original clips then augmented targets; src maps each to the clip whose captions it keeps.
+    mu, logvar, tmask_all = lat.mu, lat.logvar, lat.tmask
+    src = list(range(len(data)))
+    n_aug = 0
+    if tc.get("aug_prob", 0.0) > 0:
+        aug = augmented_targets(args, tc, data, ext, lat, with_b)
+        n_aug = len(aug["src"])
+        mu, logvar = torch.cat([mu, aug["mu"]]), torch.cat([logvar, aug["logvar"]])
+        tmask_all = torch.cat([tmask_all, aug["tmask"]])
+        refs = list(refs) + aug["phase"]
+        src += aug["src"]
     if backbone_kind == "lcm":
         gdim = cfg["lcm"]["guidance_dim"]
         backbone = Denoiser(denoiser_cfg(cfg, gdim))
@@ -650,9 +695,10 @@ def stage_control(args, cfg, backbone_kind):
     while not st.done() and not st.out_of_time():
         st.set_lr()
         b = tc["batch"]
-        idx = [rng.randrange(len(data)) for _ in range(b)]
-        z0 = lat.sample(idx)
-        emb = drop_text(pick_embeddings(embs, idx, rng), 0.1)
+        idx = [len(data) + rng.randrange(n_aug) if n_aug and rng.random() < tc["aug_prob"]
+               else rng.randrange(len(data)) for _ in range(b)]
+        z0, tmask = lat.sample_from(mu, logvar, tmask_all, idx)
+        emb = drop_text(pick_embeddings(embs, [src[i] for i in idx], rng), tc.get("text_dropout", 0.1))
         lens = torch.tensor([refs[i].shape[0] for i in idx])
         tmax = int(lens.max())
         phase = torch.zeros(b, tmax, refs[0].shape[1])
@@ -664,26 +710,26 @@ def stage_control(args, cfg, backbone_kind):
             t = torch.randint(1, 11, (b,)) * 100 - 1
             zt = sched.add_noise(z0, noise, t)
             w = torch.full((b,), w_default)
-            res = cn(zt, t.float(), emb, control, guidance=w)
-            eps = backbone(zt, t.float(), emb, guidance=w, residuals=res)
+            res = cn(zt, t.float(), emb, control, guidance=w, tmask=tmask)
+            eps = backbone(zt, t.float(), emb, guidance=w, residuals=res, tmask=tmask)
             a = abar[t][:, None, None]
             x0 = (zt - (1 - a).sqrt() * eps) / a.sqrt()
             cs, co = zip(*[lcm_boundary(int(x)) for x in t])
             z_hat = torch.tensor(co)[:, None, None] * x0 + torch.tensor(cs)[:, None, None] * zt
-            l_dm = F.mse_loss(z_hat, z0)
+            l_dm = masked_mse(z_hat, z0, tmask)
         else:
             t = torch.rand(b)
             zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
-            res = cn(zt, 1000 * t, emb, control)
-            v = backbone(zt, 1000 * t, emb, residuals=res)
-            l_dm = F.mse_loss(v, noise - z0)
+            res = cn(zt, 1000 * t, emb, control, tmask=tmask)
+            v = backbone(zt, 1000 * t, emb, residuals=res, tmask=tmask)
+            l_dm = masked_mse(v, noise - z0, tmask)
             z_hat = zt - t[:, None, None] * v
         # Phase consistency through the frozen decoder and extractor, on a sub-batch, every stride-th frame.
         sb = min(cc["phase_batch"], b)
         sub_len = lens[:sb]
         tm = int(sub_len.max())
         mask = torch.arange(tm)[None] < sub_len[:, None]
-        x_hat = lat.decode(z_hat[:sb], tm, mask)
+        x_hat = lat.decode(z_hat[:sb, : lat.vae.tokens_for(tm)], tm, mask)
         p_hat = manifold(ext.extract(x_hat, frame_stride=stride), with_b)  # [sb, T', D]
         p_ref = phase[:sb, :tm][:, ::stride]
         fmask = mask[:, ::stride].to(p_hat.dtype)[..., None]

@@ -3,6 +3,7 @@
 
 #include "bpc/skeleton/bvh.hpp"
 #include "bpc/skeleton/features.hpp"
+#include "bpc/skeleton/foot_lock.hpp"
 #include "bpc/skeleton/json_output.hpp"
 #include "bpc/skeleton/rotation.hpp"
 #include "bpc/skeleton/skeleton.hpp"
