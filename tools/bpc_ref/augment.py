@@ -13,13 +13,16 @@ back into features with the project's own feature code (features.motion_to_featu
 - F x f (frequency): the part's rotations are resampled in time (q'(t) = q(f t), slerp); for the legs pair
   the root trajectory is resampled with them (the body travels at the new step rate); the whole clip is
   cropped to the frames that exist (f > 1 gives a shorter clip).
-- S + d (shift, cycles): the part's rotations are delayed by d periods of its own dominant frequency; the
-  clip is cropped so that no frame is invented.
+- S + d (shift, cycles): the part moves d of its cycles earlier (at frame t it shows what it did at t + k,
+  k = d / its phase advance per frame); the clip is cropped so that no frame is invented.
 
-The edited clip keeps the caption of the original. Its phase is later extracted with the frozen extractor and
-its latent encoded with the frozen VAE (train.stage_control), so (caption, edited phase, edited motion) is a
-consistent training triple. Nothing here is committed to git: the augmented set is derived from the motion
-data and lives in the run folder.
+The edited clip keeps the caption of the original. Its control phase is the *commanded* one: the original
+clip's extracted phase with the same edit applied by phase.apply_edits, exactly what a user's edit produces
+at inference (`--edit right_arm.A*=1.5` on the phase of a motion). Conditioning on the re-extracted phase of
+the edited clip instead ties the control to how well the extractor measures the edit, and the extractor's
+frequency estimate follows a time-warp only weakly (docs/results.md, extractor check). The latent of the
+edited clip is encoded with the frozen VAE in train.stage_control. Nothing here is committed to git: the
+augmented set is derived from the motion data and lives in the run folder.
 """
 import math
 import random
@@ -167,18 +170,17 @@ def edit_clip(clip, group, kind, value, part_freq_hz=None):
     if kind == "S":
         if not part_freq_hz or part_freq_hz <= 0:
             raise ValueError("shift edit needs the part's frequency")
-        k = int(round(value / part_freq_hz * skel.fps))  # frames of delay (negative: earlier)
+        k = int(round(value / part_freq_hz * skel.fps))  # frames the part runs ahead (negative: behind)
         if k == 0 or abs(k) > t_len - MIN_ROWS:
             return None, None
-        if k > 0:   # the part shows at frame t what it did at t - k: keep frames [k, T)
-            quat = quat[k:].copy()
-            quat[:, joints] = clip.quat[: t_len - k, joints]
-            root = root[k:]
-            return clip.to_features(root, quat), (k, t_len)
-        k = -k
-        quat = quat[: t_len - k].copy()
-        quat[:, joints] = clip.quat[k:, joints]
-        return clip.to_features(root[: t_len - k], quat), (0, t_len - k)
+        if k > 0:   # the part shows at frame t what it did at t + k: keep frames [0, T - k)
+            quat = quat[: t_len - k].copy()
+            quat[:, joints] = clip.quat[k:, joints]
+            return clip.to_features(root[: t_len - k], quat), (0, t_len - k)
+        k = -k      # the part shows at frame t what it did at t - k: keep frames [k, T)
+        quat = quat[k:].copy()
+        quat[:, joints] = clip.quat[: t_len - k, joints]
+        return clip.to_features(root[k:], quat), (k, t_len)
     raise ValueError("unknown edit kind %r" % kind)
 
 
@@ -195,34 +197,52 @@ def random_edit(rng):
     return group, kind, value
 
 
-def build_augmented(data, extractor, per_clip=2, seed=0, log=print):
-    """Augmented set for the clips of a MotionData split: list of dicts {src (clip index), group, kind, value,
-    feats (normalised, torch [T', D])}. `extractor` gives each part's dominant frequency for S edits."""
+def phase_rate_hz(params, part_index, fps):
+    """Mean phase advance (Hz) of a part's strongest channel: the angle of sum_t z[t+1] conj(z[t]) with
+    z = A exp(2 pi i S), params A, S [T, 5, K]."""
+    a, sh = params["A"][:, part_index], params["S"][:, part_index]
+    k = int(a.mean(0).argmax())
+    z = a[:, k].double() * torch.exp(2j * math.pi * sh[:, k].double())
+    c = (z[1:] * z[:-1].conj()).sum()
+    return float(abs(torch.angle(c)) / (2 * math.pi) * fps)
+
+
+def build_augmented(data, extractor, per_clip=2, seed=0, with_offset=False, log=print):
+    """Original phases and the augmented set for the clips of a MotionData split.
+
+    Returns (refs, items): refs = the phase manifold of every original clip (list of [T, D]); items = list of
+    dicts {src (clip index), group, kind, value, feats (normalised, torch [T', D]), phase (commanded manifold
+    [T', D]: the edit applied to the original's phase on the kept frames)}."""
+    from .phase import PARTS, apply_edits, manifold
     skel = load_skeleton()
     rng = random.Random(seed)
-    from .phase import PARTS
-    out = []
+    refs, out = [], []
     mean, std = data.mean, data.std
     for i, f in enumerate(data.feats):
+        with torch.no_grad():
+            params = {k: v[0] for k, v in extractor.extract(f[None]).items()}
+        refs.append(manifold(params, with_offset))
         raw = f.numpy() * std + mean
         if len(raw) < MIN_ROWS + 4:
             continue
         clip = JointClip(raw, skel)
-        freq = None
         for _ in range(per_clip):
             group, kind, value = random_edit(rng)
+            rate = None
             if kind == "S":
-                if freq is None:
-                    with torch.no_grad():
-                        freq = extractor.extract(f[None])["F"][0].mean(0)  # [5, K] Hz
-                value_hz = float(freq[[PARTS.index(p) for p in PART_GROUPS[group]]].mean())
-            else:
-                value_hz = None
-            feats, _ = edit_clip(clip, group, kind, value, value_hz)
+                rate = float(np.mean([phase_rate_hz(params, PARTS.index(p), skel.fps) for p in PART_GROUPS[group]]))
+                if rate < 0.2:  # the part hardly cycles: a shift is not defined
+                    continue
+            feats, span = edit_clip(clip, group, kind, value, rate)
             if feats is None or len(feats) < MIN_ROWS or not np.isfinite(feats).all():
                 continue
-            out.append({"src": i, "group": group, "kind": kind, "value": value,
+            s0, s1 = span
+            kept = {k: v[s0:s1] for k, v in params.items()}
+            edit = {"part": group, "kind": kind, "value": value, "channel": None, "start": None, "end": None,
+                    "blend": 0}
+            phase = manifold(apply_edits(kept, [edit], with_offset), with_offset)
+            out.append({"src": i, "group": group, "kind": kind, "value": value, "phase": phase.float(),
                         "feats": torch.from_numpy(((feats - mean) / std).astype(np.float32))})
         if log and (i + 1) % 500 == 0:
             log("[augment] %d / %d clips, %d targets" % (i + 1, len(data.feats), len(out)))
-    return out
+    return refs, out

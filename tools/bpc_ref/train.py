@@ -4,7 +4,7 @@
         [--cache cache/motion] [--run runs/shipped] [--threads 1] [--max-minutes M]
 
 Stages, in dependency order: vae, pae and text (independent of each other), denoiser (DDPM), lcm (distilled
-from denoiser), flow, control-lcm, control-flow. Each stage writes runs/<name>/<stage>.pt (checkpoint,
+from denoiser), flow, augment (after pae: phase-edit augmented Stage II targets), control-lcm, control-flow. Each stage writes runs/<name>/<stage>.pt (checkpoint,
 resumed when present) and appends JSON lines to runs/<name>/<stage>.log (step, losses, wall time).
 A stage that reaches --max-minutes saves and exits; running the same command again resumes it.
 """
@@ -607,23 +607,47 @@ def reference_phases(ext, feats, with_offset):
     return out
 
 
-def augmented_targets(args, tc, data, ext, lat, with_b):
-    """Phase-edit augmented Stage II targets (augment.build_augmented), cached in the run folder: src (clip
-    whose captions they keep), phase (frozen extractor, list of [T, D]), VAE posterior mu / logvar / tmask."""
-    path = os.path.join(args.run, "augmented.pt")
+def augmented_raw(args, cfg):
+    """Stage `augment`: the original clips' phases and the phase-edit augmented targets (augment.py) in the run
+    folder (augmented_raw.pt). Needs only the phase extractor, so it can run while the backbones train."""
+    path = os.path.join(args.run, "augmented_raw.pt")
     if os.path.exists(path):
         return torch.load(path)
     from .augment import build_augmented
+    tc = cfg["train"]["control"]
     t0 = time.time()
-    items = build_augmented(data, ext, per_clip=tc.get("aug_per_clip", 2), seed=tc.get("aug_seed", 0))
-    feats = [it["feats"] for it in items]
-    mu, logvar, tmask = encode_all(lat.vae, feats)
-    out = {"src": [it["src"] for it in items], "edits": [(it["group"], it["kind"], it["value"]) for it in items],
-           "phase": reference_phases(ext, feats, with_b), "mu": mu, "logvar": logvar, "tmask": tmask}
-    torch.save(out, path)
+    data = MotionData(args.cache, "train")
+    refs, items = build_augmented(data, frozen_extractor(args, cfg), per_clip=tc.get("aug_per_clip", 2),
+                                  seed=tc.get("aug_seed", 0), with_offset=cfg["phase"]["with_offset"])
+    raw = {"n_clips": len(data), "refs": refs, "items": items}
+    torch.save(raw, path + ".tmp")
+    os.replace(path + ".tmp", path)
     print("[augment] %d targets from %d clips in %.1f min" % (len(items), len(data), (time.time() - t0) / 60),
           flush=True)
-    return out
+    return raw
+
+
+def augmented_targets(args, cfg, data, lat):
+    """Original phases and the Stage II augmented targets with their VAE posterior, cached (augmented.pt).
+    Returns (refs, aug): refs = manifold of every clip; aug = src (clip whose captions a target keeps), edits,
+    phase (commanded manifold, list of [T, D]), phase_loss (False for F edits: the extractor's phase advance
+    follows a time-warp only weakly), mu / logvar / tmask."""
+    path = os.path.join(args.run, "augmented.pt")
+    if os.path.exists(path):
+        c = torch.load(path)
+        return c["refs"], c
+    raw = augmented_raw(args, cfg)
+    if raw["n_clips"] != len(data):
+        sys.exit("augmented_raw.pt was built for %d clips, the train split has %d: delete it" % (raw["n_clips"], len(data)))
+    items = raw["items"]
+    mu, logvar, tmask = encode_all(lat.vae, [it["feats"] for it in items])
+    out = {"refs": raw["refs"], "src": [it["src"] for it in items],
+           "edits": [(it["group"], it["kind"], it["value"]) for it in items],
+           "phase": [it["phase"] for it in items], "phase_loss": [it["kind"] != "F" for it in items],
+           "mu": mu, "logvar": logvar, "tmask": tmask}
+    torch.save(out, path + ".tmp")
+    os.replace(path + ".tmp", path)
+    return out["refs"], out
 
 
 def controlnet_cfg(cfg, guidance_dim):
@@ -645,24 +669,27 @@ def stage_control(args, cfg, backbone_kind):
     embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
     ext = frozen_extractor(args, cfg)
     with_b = cfg["phase"]["with_offset"]
-    ref_cache = os.path.join(args.run, "ref_phase.pt")
-    if os.path.exists(ref_cache):
-        refs = torch.load(ref_cache)
-    else:
-        refs = reference_phases(ext, data.feats, with_b)
-        torch.save(refs, ref_cache)
     # Phase-edit augmentation (tools/bpc_ref/augment.py): targets whose phase the caption does not imply.
     # Pool = original clips then augmented targets; src maps each to the clip whose captions it keeps.
     mu, logvar, tmask_all = lat.mu, lat.logvar, lat.tmask
     src = list(range(len(data)))
+    phase_ok = [True] * len(data)
     n_aug = 0
     if tc.get("aug_prob", 0.0) > 0:
-        aug = augmented_targets(args, tc, data, ext, lat, with_b)
+        refs, aug = augmented_targets(args, cfg, data, lat)
         n_aug = len(aug["src"])
         mu, logvar = torch.cat([mu, aug["mu"]]), torch.cat([logvar, aug["logvar"]])
         tmask_all = torch.cat([tmask_all, aug["tmask"]])
         refs = list(refs) + aug["phase"]
         src += aug["src"]
+        phase_ok += aug["phase_loss"]
+    else:
+        ref_cache = os.path.join(args.run, "ref_phase.pt")
+        if os.path.exists(ref_cache):
+            refs = torch.load(ref_cache)
+        else:
+            refs = reference_phases(ext, data.feats, with_b)
+            torch.save(refs, ref_cache)
     if backbone_kind == "lcm":
         gdim = cfg["lcm"]["guidance_dim"]
         backbone = Denoiser(denoiser_cfg(cfg, gdim))
@@ -738,7 +765,7 @@ def stage_control(args, cfg, backbone_kind):
         dmask = part_keep.repeat_interleave(2 * k_ch, dim=1).to(p_hat.dtype)
         if with_b:
             dmask = torch.cat([dmask, part_keep.repeat_interleave(k_ch, dim=1).to(p_hat.dtype)], dim=1)
-        m = fmask * dmask[:, None, :]
+        m = fmask * dmask[:, None, :] * torch.tensor([float(phase_ok[i]) for i in idx[:sb]])[:, None, None]
         l_phase = (m * (p_hat - p_ref).abs()).sum() / m.sum().clamp(min=1.0)
         loss = l_dm + cc["lambda_phase"] * l_phase
         opt.zero_grad()
@@ -749,7 +776,7 @@ def stage_control(args, cfg, backbone_kind):
     st.save(final=st.done())
 
 
-STAGES = {"vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
+STAGES = {"augment": augmented_raw, "vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
           "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
 
 
