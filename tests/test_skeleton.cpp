@@ -423,3 +423,27 @@ TEST(FootLock, LiftsFeetOutOfTheFloor) {
     EXPECT_NEAR(lowest, 0.0, 1e-12);
   }
 }
+
+TEST(Skeleton, ControlFeaturesKeepTheFrameCount) {
+  const Skeleton& s = skeleton();
+  // a moving motion: the root walks and turns, an elbow bends
+  const int T = 12;
+  Motion m(T, s.n_joints(), s.fps);
+  m.offsets = s.offsets;
+  std::vector<glm::dvec3> root(T);
+  for (int t = 0; t < T; ++t) {
+    root[t] = glm::dvec3(0.03 * t, 0.9 + 0.01 * std::sin(t), 0.05 * t);
+    m.rot(t, 0) = rot_y(0.05 * t);
+    m.rot(t, 7) = rot_y(0.2 * t) * m.rot(t, 7);
+  }
+  m.positions = fk(s.parents, root, m.rotations, m.offsets);
+  const std::string path = ::testing::TempDir() + "bpc_control_len.bvh";
+  write_bvh(path, m, s);
+  const Mat plain = bvh_to_features(path, s);
+  const Mat full = bvh_to_control_features(path, s);
+  EXPECT_EQ(plain.rows(), T - 1);
+  ASSERT_EQ(full.rows(), T);
+  EXPECT_LT((full.topRows(T - 1) - plain).cwiseAbs().maxCoeff(), 1e-6f);
+  EXPECT_THROW(extended_by_one_frame(Motion(1, s.n_joints(), s.fps)), Error);
+  std::remove(path.c_str());
+}

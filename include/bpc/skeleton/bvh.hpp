@@ -375,6 +375,29 @@ inline Mat bvh_to_features(const std::string& path, const Skeleton& s) {
   return motion_to_features(read_bvh_motion(path, s), s, true);
 }
 
+/// The motion with one frame appended: the last pose moved on by the last frame's horizontal root velocity
+/// (rotations and root height held). Features of T + 1 frames have T rows, so this makes a T-frame motion give
+/// T feature rows whose first T - 1 rows equal motion_to_features of the motion itself (the appended pose
+/// changes neither the floor, the start nor the heading of the canonicalisation).
+inline Motion extended_by_one_frame(const Motion& m) {
+  BPC_CHECK(m.n_frames >= 2, "extended_by_one_frame: the motion has ", m.n_frames, " frame(s), need at least 2");
+  Motion e = m;
+  const int T = m.n_frames, J = m.n_joints;
+  glm::dvec3 v = m.pos(T - 1, 0) - m.pos(T - 2, 0);
+  v.y = 0.0;
+  e.n_frames = T + 1;
+  for (int j = 0; j < J; ++j) e.positions.push_back(m.pos(T - 1, j) + v);
+  for (int j = 0; j < J; ++j) e.rotations.push_back(m.rot(T - 1, j));
+  return e;
+}
+
+/// A user's reference BVH of T frames -> features [T, D] (bvh_to_features of the motion extended by one frame),
+/// so that extract -> edit -> generate rounds keep their length: a motion generated at T frames, written as
+/// BVH and read back as control gives T rows again.
+inline Mat bvh_to_control_features(const std::string& path, const Skeleton& s) {
+  return motion_to_features(extended_by_one_frame(read_bvh_motion(path, s)), s, true);
+}
+
 /// Options of the BVH writer.
 struct BvhWriteOptions {
   bool all_position_channels = false;  ///< 6 channels on every joint (as the Bandai source files) instead of 3
