@@ -112,6 +112,16 @@ def dominant_frequency(motion, part: str, skel=None, relative_to_root: bool = Fa
     return float((k + np.clip(delta, -0.5, 0.5)) * (f[1] - f[0]))
 
 
+def phase_advance_hz(A, S, fps: float) -> float:
+    """Mean phase advance rate (Hz) of one part's phase, A and S [T, K]: for its strongest channel (largest
+    mean A), |angle(sum_t z[t+1] conj z[t])| / (2 pi) * fps with z = A exp(2 pi i S) (amplitude-weighted, so
+    frames where the part hardly moves count little)."""
+    A, S = np.asarray(A, dtype=np.float64), np.asarray(S, dtype=np.float64)
+    k = int(np.argmax(A.mean(0)))
+    z = A[:, k] * np.exp(2j * np.pi * S[:, k])
+    return float(abs(np.angle(np.sum(z[1:] * np.conj(z[:-1])))) / (2 * np.pi) * fps)
+
+
 MEASURES = {"amplitude": amplitude, "frequency": dominant_frequency}
 
 

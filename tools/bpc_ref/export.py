@@ -15,7 +15,8 @@ import torch
 from . import train as T
 from .schedule import LCM_TIMESTEPS
 
-FORMAT_VERSION = 1
+# 2: the time-invariant VAE (frames_per_token) and the PAE norm key; readers of version 1 would ignore them
+FORMAT_VERSION = 2
 
 
 def sha256(path):

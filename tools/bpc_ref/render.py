@@ -92,10 +92,47 @@ def render_traces(positions: np.ndarray, names: Sequence[str], joints: Sequence[
     plt.close(fig)
 
 
+def render_edit_traces(before: np.ndarray, after: np.ndarray, names: Sequence[str], joints: Sequence[str],
+                       path_png: str, fps: float, title: Optional[str] = None, labels=("unedited", "edited")):
+    """Before / after an edit (the paper's Fig. 4 as joint traces): per joint, its root-relative trajectory
+    along the unedited motion's largest-variance axis, both motions on the same axes (cm against s)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(joints), figsize=(3.4 * len(joints), 2.6), squeeze=False, sharey=True)
+    for ax, name in zip(axes[0], joints):
+        if name not in names:
+            raise ValueError("unknown joint %r (the motion has %s)" % (name, ", ".join(names)))
+        j = list(names).index(name)
+        rel0 = before[:, j] - before[:, 0]
+        rel1 = after[:, j] - after[:, 0]
+        _, v = np.linalg.eigh(np.cov((rel0 - rel0.mean(0)).T))
+        axis = v[:, -1]
+        for rel, lab, col in ((rel0, labels[0], "0.5"), (rel1, labels[1], "tab:red")):
+            sig = (rel - rel0.mean(0)) @ axis
+            ax.plot(np.arange(len(sig)) / fps, 100 * sig, color=col, lw=1.2, label=lab)
+        ax.set_title(name, fontsize=8)
+        ax.set_xlabel("s", fontsize=7)
+        ax.tick_params(labelsize=6)
+    axes[0, 0].set_ylabel("root-relative, main axis (cm)", fontsize=7)
+    axes[0, 0].legend(fontsize=6)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=80)
+    plt.close(fig)
+
+
+def _positions(m):
+    return np.asarray(m["positions"], dtype=np.float64).reshape(m["n_frames"], len(m["joints"]), 3)
+
+
 def main(argv=None):
-    """Render a motion written by `bpc generate --json` to a PNG strip (or, with --trace, joint traces):
+    """Render a motion written by `bpc generate --json` to a PNG strip (or, with --trace, joint traces; with
+    --before, the traces of an unedited motion and of this one on the same axes):
         PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render motion.json out.png [--title TEXT] [--frames 8]
-            [--trace Hand_L,Hand_R]"""
+            [--trace Hand_L,Hand_R [--before unedited.json]]"""
     import argparse
     import json
     ap = argparse.ArgumentParser(description=main.__doc__)
@@ -104,9 +141,18 @@ def main(argv=None):
     ap.add_argument("--title", default=None)
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--trace", default=None, help="comma-separated joints: plot their traces instead of a strip")
+    ap.add_argument("--before", default=None, help="with --trace: the unedited motion's JSON, drawn underneath")
     args = ap.parse_args(argv)
     with open(args.motion_json) as f:
         m = json.load(f)
+    if args.before:
+        if not args.trace:
+            ap.error("--before needs --trace")
+        with open(args.before) as f:
+            b = json.load(f)
+        render_edit_traces(_positions(b), _positions(m), m["joints"], args.trace.split(","), args.png, float(m["fps"]),
+                           title=args.title)
+        return
     if args.trace:
         P = np.asarray(m["positions"], dtype=np.float64).reshape(m["n_frames"], len(m["joints"]), 3)
         render_traces(P, m["joints"], args.trace.split(","), args.png, float(m["fps"]), title=args.title)

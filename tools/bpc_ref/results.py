@@ -436,7 +436,7 @@ class Results:
             if not os.path.exists(f):
                 return None
             ph = np.load(f[:-4] + "_phase.npz")
-            return np.load(f), {k: ph[k] for k in "AF"}
+            return np.load(f), {k: ph[k] for k in "AFS"}
 
         refs = {}
         for j, (p, i, sd, kind, x) in zip(jobs, meta):
@@ -457,7 +457,11 @@ class Results:
             kinds = ("A", "F") if kind == "ref" else (kind,) if kind in ("A", "F") else ()
             for kd in kinds:
                 meas = "amplitude" if kd == "A" else "frequency"
-                ext = float(ph[kd][:, q].mean() / rph[kd][:, q].mean()) if rph[kd][:, q].mean() else float("nan")
+                if kd == "A":
+                    ext = float(ph["A"][:, q].mean() / rph["A"][:, q].mean()) if rph["A"][:, q].mean() else float("nan")
+                else:  # frequency as the phase's advance rate: what the control manifold carries
+                    r0 = CM.phase_advance_hz(rph["A"][:, q], rph["S"][:, q], self.skel.fps)
+                    ext = CM.phase_advance_hz(ph["A"][:, q], ph["S"][:, q], self.skel.fps) / r0 if r0 > 0 else float("nan")
                 mf = CM.response_ratio(feat, rfeat, p, meas, self.skel, relative_to_root=(kd == "A"))
                 recs[(meas, "extractor", p)].append({"case": i, "scale": x, "ratio": ext})
                 recs[(meas, "model-free", p)].append({"case": i, "scale": x, "ratio": mf})
@@ -616,7 +620,10 @@ class Results:
                   "F) scaled by x (the other parts unedited); ratio = measure(edited) / measure(unedited, scale "
                   "1.0, same seed). Per case the seeds are averaged, then mean ± std over cases (the paper's "
                   "hierarchical aggregation). Two measures: **extractor** = the C++ phase extractor on the "
-                  "output (mean over frames and the K = 2 channels of the part's A, resp. F); **model-free** = "
+                  "output (A: mean over frames and the K = 2 channels of the part's A; F: the part's phase advance rate, "
+                  "`control_metrics.phase_advance_hz`, the angle of sum_t z[t+1] conj z[t] with z = A exp(2 pi i S) of "
+                  "its strongest channel: the frequency that the phase manifold carries, since the extractor's own F "
+                  "estimate follows a time-warp only weakly); **model-free** = "
                   "`control_metrics` on the output features: amplitude = RMS joint speed of the part **relative "
                   "to the root** (`relative_to_root=True`, so locomotion does not swamp the limb motion), "
                   "frequency = dominant frequency of the part's joint velocities (not root-relative; the "
