@@ -11,7 +11,20 @@ cd "$(dirname "$0")/.."
 [ -f cache/motion/meta.json ] || { echo "no dataset cache in cache/motion: run PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.dataset build --src DATA --out cache/motion" >&2; exit 2; }
 cmake -S . -B build >/dev/null && cmake --build build -j2 --target bpc_cli >/dev/null
 start=$(date +%s)
+# realism (issue 9) and the extractor check (issue 10) need the unpacked BVH data: BPC_DATA (default /tmp/bn)
+data=${BPC_DATA:-/tmp/bn}
+include=()
+if [ -d "$data" ]; then
+  OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.realism --bpc build/bpc --model data/model \
+    --src "$data" --out docs/realism.md
+  include+=(docs/realism.md)
+else
+  echo "reproduce_results: no BVH data in $data (set BPC_DATA): realism report skipped" >&2
+fi
+OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.check_extractor --model data/model --split test \
+  --out docs/extractor_check.md
+include+=(docs/extractor_check.md)
 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.results \
-  --model data/model --cache cache/motion --bpc build/bpc --out docs/results.md
+  --model data/model --cache cache/motion --bpc build/bpc --out docs/results.md --include "${include[@]}"
 scripts/bench_aits.sh
 echo "reproduce_results: $(( $(date +%s) - start )) s"

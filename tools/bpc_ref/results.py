@@ -694,6 +694,10 @@ class Results:
                     ch = {q: np.mean([c[q] for c in fr["seed"]]) for q in PARTS}
                     L += ["| (none) | new seed, no edit | " + " | ".join(num(ch[q]) for q in PARTS) + " | - |"]
                 L += [""]
+        for frag in self.a.include:  # reports written by other scripts (realism, extractor check), verbatim
+            with open(frag) as f:
+                text = f.read().strip().splitlines()
+            L += [""] + [("#" + line if line.startswith("#") else line) for line in text] + [""]
         L += ["", "## Wall time", "", "| piece | s |", "|---|---|"]
         for k, v in self.walls.items():
             L += [f"| {k} | {v:.1f} |"]
@@ -857,6 +861,8 @@ def main(argv=None):
     ap.add_argument("--shards", type=int, default=min(2, os.cpu_count() or 1), help="concurrent bpc processes")
     ap.add_argument("--threads", type=int, default=1, help="OpenMP threads per bpc process")
     ap.add_argument("--keep", action="store_true", help="keep the generated motions in --work")
+    ap.add_argument("--include", nargs="*", default=[], help="markdown reports appended as sections (headings "
+                    "demoted one level), e.g. docs/realism.md from bpc_ref.realism")
     a = ap.parse_args(argv)
     import torch
     torch.set_num_threads(1)
