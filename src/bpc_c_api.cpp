@@ -192,6 +192,7 @@ bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info) {
     i.phase_with_offset = m.phase_with_offset();
     i.manifold_width = m.manifold_width();
     i.n_components = static_cast<int>(m.components().size());
+    i.frames_per_token = m.frames_per_token();
     *info = i;
     return BPC_OK;
   });
@@ -208,6 +209,11 @@ bpc_status bpc_context_create(const bpc_model* model, bpc_context** out) {
 }
 
 void bpc_context_free(bpc_context* ctx) { delete ctx; }
+
+size_t bpc_noise_size(const bpc_model* model, int n_frames) {
+  if (!model || n_frames < 1 || n_frames > model->model.max_frames()) return 0;
+  return static_cast<size_t>(model->model.latent_tokens(n_frames)) * static_cast<size_t>(model->model.latent_dim());
+}
 
 size_t bpc_phase_size(const bpc_model* model, int n_frames) {
   if (!model || n_frames < 1) return 0;
@@ -288,12 +294,14 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.text = c.text;
     }
     if (c.initial_noise) {
-      const int n = m.n_latent() * m.latent_dim();
+      const int tokens = m.latent_tokens(c.n_frames);  // throws (invalid argument) for n_frames out of range
+      const int n = tokens * m.latent_dim();
       if (c.initial_noise_size != n)
         return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: initial_noise_size is " +
-                                                       std::to_string(c.initial_noise_size) + ", the latent has " +
+                                                       std::to_string(c.initial_noise_size) + ", the latent of " +
+                                                       std::to_string(c.n_frames) + " frames has " +
                                                        std::to_string(n) + " values");
-      p.initial_noise.resize(m.n_latent(), m.latent_dim());
+      p.initial_noise.resize(tokens, m.latent_dim());
       std::memcpy(p.initial_noise.data(), c.initial_noise, sizeof(float) * static_cast<size_t>(n));
     } else {
       p.initial_noise.resize(0, 0);

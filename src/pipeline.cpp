@@ -330,6 +330,9 @@ Model Model::load(const std::string& dir_in) {
     BPC_CHECK(cc.denoiser.d_model == m->den[k]->config().d_model && cc.denoiser.n_layers == m->den[k]->config().n_layers,
               where, ": ", cname, " does not mirror ", dnames[k], " (d_model / n_layers differ)");
     BPC_CHECK((k == 1) == (cc.denoiser.guidance_dim > 0), where, ": ", cname, " guidance_dim does not match its backbone");
+    BPC_CHECK(cc.phase_encoder.frames_per_token == vc.frames_per_token, where, ": ", cname,
+              " phase_encoder.frames_per_token ", cc.phase_encoder.frames_per_token, " differs from the VAE's ",
+              vc.frames_per_token, " (its control embedding must have the latent's token count)");
   }
   m->manifold_width = m->phase_channels ? phase::manifold_width(P, m->phase_channels, m->with_offset) : 0;
 
@@ -350,6 +353,12 @@ int Model::text_dim() const { return static_cast<int>(impl_->text.config().text_
 int Model::max_words() const { return static_cast<int>(impl_->text.config().max_words); }
 int Model::n_latent() const { return static_cast<int>(impl_->vae.config().n_latent); }
 int Model::latent_dim() const { return static_cast<int>(impl_->vae.config().latent_dim); }
+int Model::frames_per_token() const { return static_cast<int>(impl_->vae.config().frames_per_token); }
+int Model::latent_tokens(int n_frames) const {
+  BPC_CHECK(n_frames >= 1 && n_frames <= max_frames(), "n_frames ", n_frames, " is outside [1, ", max_frames(),
+            "] (the model's max_frames)");
+  return static_cast<int>(impl_->vae.tokens_for(n_frames));
+}
 double Model::fps() const { return impl_->skeleton.fps; }
 bool Model::has_sampler(SamplerKind k) const { return impl_->den[detail::kind_index(k)] != nullptr; }
 bool Model::has_control(SamplerKind k) const { return impl_->cn[detail::kind_index(k)] != nullptr; }
@@ -512,8 +521,9 @@ void Model::validate(const GenerateParams& p) const {
   const double strength = p.strength ? *p.strength : m.defaults.control_strength;
   BPC_CHECK(std::isfinite(strength), "control strength must be finite, got ", strength);
   if (p.initial_noise.size() != 0) {
-    BPC_CHECK(p.initial_noise.size() == n_latent() * latent_dim(), "initial noise has ", p.initial_noise.size(),
-              " values, the latent is [", n_latent(), ", ", latent_dim(), "]");
+    const int n = latent_tokens(p.n_frames);
+    BPC_CHECK(p.initial_noise.size() == n * latent_dim(), "initial noise has ", p.initial_noise.size(),
+              " values, the latent of ", p.n_frames, " frames is [", n, ", ", latent_dim(), "]");
     BPC_CHECK(p.initial_noise.allFinite(), "initial noise contains NaN or infinity");
   }
 }
@@ -544,7 +554,8 @@ const Motion& Context::generate_features(const GenerateParams& p) {
   const Model& model = c.model;
   const ModelImpl& m = *model.impl_;
   model.validate(p);  // a failed generation before decoding keeps the previous motion
-  const int td = model.text_dim(), n = model.n_latent(), ld = model.latent_dim();
+  // n latent tokens for the requested length (n_latent unless the VAE's frames_per_token is set).
+  const int td = model.text_dim(), n = model.latent_tokens(p.n_frames), ld = model.latent_dim();
   if (p.embedding.size() != 0) {
     c.emb.resize(1, td);
     std::memcpy(c.emb.data(), p.embedding.data(), sizeof(float) * static_cast<size_t>(td));

@@ -69,6 +69,10 @@ int main(void) {
   CHECK(info.n_features == 257 && info.n_joints == 21 && info.max_frames == 64);
   CHECK(info.has_lcm && info.has_ddim && info.has_flow && info.has_control_lcm && info.has_control_flow);
   CHECK(info.has_phase_extractor && info.phase_parts == 5 && info.phase_channels == 2 && info.manifold_width == 20);
+  /* The test model's latent is n_latent tokens at every length (frames_per_token 0). */
+  CHECK(info.frames_per_token == 0 && info.n_latent == 4 && info.latent_dim == 8);
+  CHECK(bpc_noise_size(model, 8) == 32 && bpc_noise_size(model, 1) == 32 && bpc_noise_size(model, 0) == 0 &&
+        bpc_noise_size(model, 65) == 0 && bpc_noise_size(NULL, 8) == 0);
   EXPECT_STATUS(bpc_context_create(model, NULL), BPC_ERR_INVALID_ARGUMENT, "out is NULL");
   EXPECT_STATUS(bpc_context_create(model, &ctx), BPC_OK, NULL);
   if (!ctx) return 1;
@@ -184,6 +188,11 @@ int main(void) {
   p.text = " !! ";
   EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "has no words");
   p.text = "a person walks";
+  p.initial_noise = emb; /* only the size is looked at: wrong */
+  p.initial_noise_size = 3;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "the latent of 8 frames has 32 values");
+  p.initial_noise = NULL;
+  p.initial_noise_size = 0;
   p.sampler = BPC_SAMPLER_DDIM;
   p.control_manifold = manifold;
   p.control_frames = 8;

@@ -141,14 +141,104 @@ TEST(Models, TimeAlignmentMatrix) {
   EXPECT_NEAR(a.row(0).sum(), 1.0f, 1e-6f);
 }
 
+// The time-invariant layout (frames_per_token 4, max_frames 12, n_latent 3): the token count follows the length.
+// Encode at 5 frames (2 tokens) and 12 (3), decode 1 frame (1 token), 7 (2), 12 (3); tol 1e-5.
+TEST(GoldenModels, MotionVAEFramesPerToken) {
+  Golden g("model_vae_fpt");
+  WeightMap w = g.weights();
+  MotionVAE vae(config_of(g), w);
+  w.finish();
+  EXPECT_EQ(vae.config().frames_per_token, 4);
+  EXPECT_EQ(vae.tokens_for(1), 1);
+  EXPECT_EQ(vae.tokens_for(5), 2);
+  EXPECT_EQ(vae.tokens_for(12), 3);
+  MotionVAE::Workspace ws;
+  Mat mu, logvar, y;
+  for (int rep = 0; rep < 2; ++rep) {  // alternating lengths reuse one workspace
+    vae.encode(g.in("x"), mu, logvar, ws);
+    expect_close(mu, g, "mu", 1e-5);
+    expect_close(logvar, g, "logvar", 1e-5);
+    vae.encode(g.in("x_max"), mu, logvar, ws);
+    expect_close(mu, g, "mu_max", 1e-5);
+    expect_close(logvar, g, "logvar_max", 1e-5);
+    for (int t : {1, 7, 12}) {
+      vae.decode(g.in("z_" + std::to_string(t)), t, y, ws);
+      expect_close(y, g, "decoded_" + std::to_string(t), 1e-5);
+    }
+  }
+  // A clip of n tokens un-normalises with the first n rows of the statistics.
+  Mat z = g.in("z_7");
+  const Mat z0 = z, m = vae.latent_mean(), sd = vae.latent_std();
+  vae.denormalise_latent_(z);
+  EXPECT_LE((z - (z0.array() * sd.topRows(2).array() + m.topRows(2).array()).matrix()).cwiseAbs().maxCoeff(), 1e-6f);
+  Mat too_many = Mat::Zero(4, 4);
+  EXPECT_THROW(vae.denormalise_latent_(too_many), Error);
+  // The token count must match the length.
+  try {
+    vae.decode(g.in("z_7"), 12, y, ws);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("2 latent tokens for 12 frames, expected 3"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(vae.decode(g.in("z_12"), 7, y, ws), Error);
+  EXPECT_THROW(vae.decode(g.in("z_1"), 5, y, ws), Error);
+}
+
+// frames_per_token needs time_aligned and n_latent = ceil(max_frames / frames_per_token).
+TEST(Models, FramesPerTokenConfigErrors) {
+  Golden g("model_vae_fpt");
+  auto error_of = [&](const std::function<void(nlohmann::json&)>& edit) -> std::string {
+    nlohmann::json j = config_of(g).json();
+    edit(j);
+    try {
+      MotionVAE vae(Config(j, "model.json", "components.vae.config"), g.weights());
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  EXPECT_NE(error_of([](nlohmann::json& j) { j["time_aligned"] = false; }).find("frames_per_token: needs time_aligned"),
+            std::string::npos);
+  EXPECT_EQ(error_of([](nlohmann::json& j) { j["frames_per_token"] = 5; }), "(no error)");  // ceil(12 / 5) = 3
+  EXPECT_NE(error_of([](nlohmann::json& j) { j["frames_per_token"] = 6; })
+                .find("n_latent: 3 must be ceil(max_frames / frames_per_token) = 2"),
+            std::string::npos);
+  EXPECT_NE(error_of([](nlohmann::json& j) { j["frames_per_token"] = -1; }).find("frames_per_token: must be >= 0"),
+            std::string::npos);
+}
+
+// latent_tokens and the fixed-duration alignment (token i centred at frame (i + 0.5) fpt - 0.5).
+TEST(Models, LatentTokensAndFixedDurationAlignment) {
+  EXPECT_EQ(latent_tokens(7, 3, 0), 3);
+  EXPECT_EQ(latent_tokens(1, 3, 4), 1);
+  EXPECT_EQ(latent_tokens(4, 3, 4), 1);
+  EXPECT_EQ(latent_tokens(5, 3, 4), 2);
+  EXPECT_EQ(latent_tokens(12, 3, 4), 3);
+  EXPECT_EQ(latent_tokens(100, 3, 4), 3);  // clamped to n_latent
+  Mat a, p;
+  bpc::model::time_alignment(10, 3, false, a, 4);  // centres at frames 1.5, 5.5, 9.5 whatever the length
+  ASSERT_EQ(a.rows(), 10);
+  ASSERT_EQ(a.cols(), 3);
+  for (int t = 0; t < 10; ++t) EXPECT_NEAR(a.row(t).sum(), 1.0f, 1e-6f);
+  EXPECT_FLOAT_EQ(a(0, 0), 1.0f);
+  EXPECT_FLOAT_EQ(a(3, 0), 0.625f);  // (3 + 0.5) / 4 - 0.5 = 0.375
+  EXPECT_FLOAT_EQ(a(3, 1), 0.375f);
+  EXPECT_FLOAT_EQ(a(9, 2), 0.875f);  // 2.0 - 0.125: just before the last centre
+  bpc::model::time_alignment(5, 2, false, a, 4);  // the same frames of a shorter clip: the same weights
+  EXPECT_FLOAT_EQ(a(3, 0), 0.625f);
+  EXPECT_FLOAT_EQ(a(4, 1), 0.625f);  // (4.5 / 4 - 0.5) = 0.625 -> token 1 gets 0.625
+  bpc::model::time_alignment(5, 2, true, p, 4);
+  for (int i = 0; i < 2; ++i) EXPECT_NEAR(p.row(i).sum(), 1.0f, 1e-6f);
+}
+
 TEST(Models, VaeAllocatesNothingAfterFirstCall) {
-  for (const char* name : {"model_vae", "model_vae_aligned"}) {
+  for (const char* name : {"model_vae", "model_vae_aligned", "model_vae_fpt"}) {
     SCOPED_TRACE(name);
     Golden g(name);
     MotionVAE vae(config_of(g), g.weights());
     MotionVAE::Workspace ws;
     Mat mu, logvar, y;
-    const Mat x = g.in("x"), z = g.in("z");
+    const Mat x = g.in("x"), z = g.in(g.has_in("z") ? "z" : "z_7");  // model_vae_fpt: 7 frames = 2 tokens
     auto run = [&] {
       vae.encode(x, mu, logvar, ws);
       vae.decode(z, 7, y, ws);
@@ -318,6 +408,66 @@ TEST(GoldenModels, PhaseEncoder) {
   EXPECT_THROW(pe.forward(Mat::Zero(5, 19), out, ws), Error);
 }
 
+// Heap allocations of a warm controlled prediction (control embedding, residuals, backbone with residuals).
+static long warm_controlled_mallocs(const PhaseControlNet& cn, const Denoiser& den, const Mat& phase, const Mat& z,
+                                    const Mat& text, double t, double gw, double strength) {
+  PhaseControlNet::Workspace ws;
+  Denoiser::Workspace dws;
+  Mat control, eps;
+  std::vector<Mat> res;
+  auto run = [&] {
+    cn.control_embedding(phase, control, ws);
+    cn.residuals(z, t, text, control, gw, strength, res, ws);
+    den.forward(z, t, text, gw, &res, eps, dws);
+  };
+  run();
+  return count_mallocs(run);
+}
+
+// frames_per_token 4 (n_latent 4): control of 11 frames has 3 tokens, of 3 frames 1, of 16 frames 4; residuals
+// [5, d] for a 3-token z; the LCM backbone on 3 and 1 tokens (fewer than n_latent), plain and controlled: tol 1e-5.
+TEST(GoldenModels, PhaseControlNetFramesPerToken) {
+  Golden g("model_controlnet_fpt");
+  WeightMap w = g.weights();
+  PhaseControlNet cn(config_of(g), w);
+  w.finish();
+  WeightMap bw(g.z.with_prefix("b."));
+  Denoiser den(config_of(g).sub("denoiser"), bw);
+  bw.finish();
+  EXPECT_EQ(cn.phase_encoder().tokens_for(11), 3);
+  PhaseControlNet::Workspace ws;
+  Denoiser::Workspace dws;
+  Mat control, eps, gpe;
+  PhaseEncoder::Workspace pws;
+  cn.phase_encoder().forward(g.in("phase"), gpe, pws);
+  expect_close(gpe, g, "g", 1e-5);
+  for (const std::string suffix : {"_short", "_max", ""}) {
+    cn.control_embedding(g.in("phase" + suffix), control, ws);
+    expect_close(control, g, "control" + suffix, 1e-5);
+  }
+  const Mat z = g.in("z"), text = g.in("text");
+  ASSERT_EQ(z.rows(), 3);
+  std::vector<Mat> res;
+  const double t = scalar(g, "t"), gw = scalar(g, "w"), strength = scalar(g, "strength");
+  cn.residuals(z, t, text, control, gw, strength, res, ws);
+  ASSERT_EQ(res.size(), 3u);
+  for (int l = 0; l < 3; ++l) {
+    EXPECT_EQ(res[l].rows(), 5);
+    expect_close(res[l], g, "residual." + std::to_string(l), 1e-5);
+  }
+  den.forward(z, t, text, gw, &res, eps, dws);
+  expect_close(eps, g, "eps_controlled", 1e-5);
+  den.forward(z, t, text, gw, nullptr, eps, dws);
+  expect_close(eps, g, "eps_plain", 1e-5);
+  den.forward(z.topRows(1), t, text, gw, nullptr, eps, dws);
+  expect_close(eps, g, "eps_plain_1", 1e-5);
+  EXPECT_THROW(den.forward(Mat::Zero(5, 8), t, text, gw, nullptr, eps, dws), Error);   // n_latent is 4
+  EXPECT_THROW(den.forward(z.topRows(2), t, text, gw, &res, eps, dws), Error);         // residuals are [5, d]
+  EXPECT_THROW(cn.residuals(z.topRows(2), t, text, control, gw, strength, res, ws), Error);  // control [3, 8]
+
+  EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), z, text, t, gw, strength), 0);  // 3 tokens
+}
+
 // torch.adaptive_avg_pool1d bins, including T < n (repeated rows) and T not a multiple of n (exact sums).
 TEST(Models, AdaptivePoolBins) {
   Mat x(5, 1);
@@ -363,14 +513,7 @@ TEST(GoldenModels, PhaseControlNet) {
   EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), Mat::Zero(3, 8), gw, strength, res, ws), Error);
 
   // No allocation once the workspaces are warm.
-  const Mat z = g.in("z"), text = g.in("text"), phase = g.in("phase");
-  auto run = [&] {
-    cn.control_embedding(phase, control, ws);
-    cn.residuals(z, t, text, control, gw, strength, res, ws);
-    den.forward(z, t, text, gw, &res, eps, dws);
-  };
-  run();
-  EXPECT_EQ(count_mallocs(run), 0);
+  EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), g.in("z"), g.in("text"), t, gw, strength), 0);
 }
 
 // Zero-initialised projections (cond_mlp_3, controlnet_blocks: the state before training): control embedding
@@ -427,10 +570,13 @@ void expect_phase_close(const Mat& s, const Golden& g, const std::string& name, 
 }  // namespace
 
 // A, B, F (a power-weighted mean frequency in Hz, up to fps/2 = 10): tol 1e-5; S (cycles, compared modulo 1):
-// tol 1e-5 absolute. Window 41 (the shipped one) over 30 frames and over 3 frames (T < N: edge
-// replication fills most of every window).
-TEST(GoldenModels, PhaseExtractor) {
-  Golden g("model_phase_extractor");
+// tol 1e-5 absolute. model_phase_extractor: window 41 (the shipped one) over 30 frames and over 3 frames
+// (T < N: edge replication fills most of every window); model_phase_extractor_nonorm: norm "none" (no
+// LayerNorms, no enc_norm1 / dec_norm1 tensors), window 11. Then the PAE decoder on the reference parameters
+// of frame 5: curves and reconstruction tol 1e-5.
+static void check_phase_extractor_golden(const char* name) {
+  SCOPED_TRACE(name);
+  Golden g(name);
   WeightMap w = g.weights();
   PhaseExtractor ext(config_of(g), w);
   w.finish();
@@ -446,13 +592,7 @@ TEST(GoldenModels, PhaseExtractor) {
   }
   EXPECT_THROW(ext.extract(Mat::Zero(10, 19), p, ws), Error);  // trunk uses feature 19
   EXPECT_THROW(ext.extract(Mat::Zero(0, 20), p, ws), Error);
-}
 
-// The PAE decoder on the reference parameters of frame 5: curves and reconstruction tol 1e-5.
-TEST(GoldenModels, PhaseExtractorDecoder) {
-  Golden g("model_phase_extractor");
-  PhaseExtractor ext(config_of(g), g.weights());
-  PhaseExtractor::Workspace ws;
   const phase::PhaseParams ref = reference_params(g, "");
   Mat y, curves;
   for (int part = 0; part < 5; ++part) {
@@ -462,6 +602,30 @@ TEST(GoldenModels, PhaseExtractorDecoder) {
   }
   EXPECT_THROW(ext.decode(5, ref, 5, y, curves, ws), Error);
   EXPECT_THROW(ext.decode(0, ref, 30, y, curves, ws), Error);
+}
+
+TEST(GoldenModels, PhaseExtractor) { check_phase_extractor_golden("model_phase_extractor"); }
+TEST(GoldenModels, PhaseExtractorNoNorm) { check_phase_extractor_golden("model_phase_extractor_nonorm"); }
+
+// norm: "none" has no norm tensors ("layer" on such weights names the missing one), other values are errors.
+TEST(Models, PhaseExtractorNormConfig) {
+  Golden g("model_phase_extractor_nonorm");
+  nlohmann::json j = config_of(g).json();
+  j["pae"]["norm"] = "layer";
+  try {
+    PhaseExtractor ext(Config(j, "model.json", "components.phase_extractor.config"), g.weights());
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("enc_norm1.weight"), std::string::npos) << e.what();
+  }
+  j["pae"]["norm"] = "batch";
+  try {
+    PhaseExtractor ext(Config(j, "model.json", "components.phase_extractor.config"), g.weights());
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("pae.norm: must be 'layer' or 'none', got 'batch'"), std::string::npos)
+        << e.what();
+  }
 }
 
 // Threads only split the frames: identical results for 1 and 2 threads; no allocation once warm.

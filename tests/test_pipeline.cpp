@@ -288,6 +288,90 @@ TEST(Pipeline, GenerateFeaturesAllocatesNothingAfterTheFirstCall) {
 #endif
 }
 
+// ---- the time-invariant latent layout (vae.frames_per_token) ------------------------------------------------
+
+namespace {
+// golden_e2e.py fpt_model_json: the test model with vae time_aligned + frames_per_token 16 (n_latent 4 =
+// ceil(64 / 16)) and the ControlNets' phase_encoder frames_per_token 16; same tensors, same files.
+void fpt_edit(nlohmann::json& j, bool controlnets = true) {
+  j["components"]["vae"]["config"]["time_aligned"] = true;
+  j["components"]["vae"]["config"]["frames_per_token"] = 16;
+  if (controlnets)
+    for (const char* c : {"controlnet_lcm", "controlnet_flow"})
+      j["components"][c]["config"]["phase_encoder"]["frames_per_token"] = 16;
+}
+
+const Model& fpt_model() {
+  struct Dir {
+    std::string path = model_copy("fpt", [](nlohmann::json& j) { fpt_edit(j); });
+    ~Dir() { std::filesystem::remove_all(path); }
+  };
+  static const Dir dir;
+  static const Model m = Model::load(dir.path);
+  return m;
+}
+}  // namespace
+
+// z_T and every LCM re-noising have ceil(T / 16) tokens: 8 frames -> 1 token, 17 -> 2, 33 -> 3 (tol 1e-4).
+TEST(Pipeline, FramesPerTokenMatchesPython) {
+  const Model& model = fpt_model();
+  const Golden g("e2e_fpt");
+  EXPECT_EQ(model.frames_per_token(), g.z.at("in.frames_per_token").values<std::int64_t>()[0]);
+  EXPECT_EQ(model.n_latent(), 4);
+  EXPECT_EQ(model.latent_tokens(1), 1);
+  EXPECT_EQ(model.latent_tokens(8), 1);
+  EXPECT_EQ(model.latent_tokens(17), 2);
+  EXPECT_EQ(model.latent_tokens(33), 3);
+  EXPECT_EQ(model.latent_tokens(64), 4);
+  EXPECT_EQ(test_model().frames_per_token(), 0);
+  EXPECT_EQ(test_model().latent_tokens(8), 4);
+  Context ctx(model);
+  expect_close(ctx.generate_features(params(SamplerKind::LCM, 2, 8, 7)).features_norm, g, "lcm2_8", kTolE2E);
+  GenerateParams p = params(SamplerKind::Flow, 3, 17, 7);
+  p.guidance = 2.0;
+  p.control = g.in("phase");
+  p.strength = 0.5;
+  expect_close(ctx.generate_features(p).features_norm, g, "flow3_s05_17", kTolE2E);
+  expect_close(ctx.generate_features(params(SamplerKind::DDIM, 0, 33, 5)).features_norm, g, "ddim_33", kTolE2E);
+}
+
+TEST(Pipeline, FramesPerTokenInitialNoiseAndAllocations) {
+  const Model& model = fpt_model();
+  Context ctx(model);
+  GenerateParams p = params(SamplerKind::LCM, 1, 20);
+  const Mat a = ctx.generate_features(p).features_norm;
+  Rng rng(7);
+  p.initial_noise = rng.normal_mat(2, model.latent_dim());  // 20 frames: 2 tokens
+  p.seed = 99;
+  EXPECT_EQ((a - ctx.generate_features(p).features_norm).cwiseAbs().maxCoeff(), 0.0f);
+  p.initial_noise = rng.normal_mat(model.n_latent(), model.latent_dim());
+  expect_error([&] { ctx.generate(p); }, "initial noise has 32 values, the latent of 20 frames is [2, 8]");
+  expect_error([&] { model.latent_tokens(65); }, "n_frames 65 is outside [1, 64]");
+#ifdef _OPENMP
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+#endif
+  GenerateParams q = params(SamplerKind::LCM, 4, 17);
+  q.embedding = ctx.embed(kText);
+  q.control = Golden("e2e_fpt").in("phase");
+  ctx.generate_features(q);
+  g_mallocs = 0;
+  g_counting = true;
+  ctx.generate_features(q);
+  g_counting = false;
+  EXPECT_EQ(g_mallocs.load(), 0);
+#ifdef _OPENMP
+  omp_set_num_threads(threads);
+#endif
+}
+
+// A ControlNet whose phase encoder pools into another token count than the VAE's is a load error.
+TEST(Pipeline, FramesPerTokenMismatchIsALoadError) {
+  const std::string d = model_copy("fpt_mismatch", [](nlohmann::json& j) { fpt_edit(j, /*controlnets=*/false); });
+  expect_error([&] { Model::load(d); }, "controlnet_lcm phase_encoder.frames_per_token 0 differs from the VAE's 16");
+  std::filesystem::remove_all(d);
+}
+
 TEST(Pipeline, BvhAndJsonOutput) {
   const Model& model = test_model();
   Context ctx(model);

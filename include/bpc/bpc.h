@@ -78,7 +78,8 @@ typedef struct bpc_model_info {
   int n_joints;            /* J */
   int text_dim;            /* text embedding size */
   int max_words;
-  int n_latent, latent_dim; /* initial noise is [n_latent, latent_dim] */
+  int n_latent, latent_dim; /* latent tokens at max_frames (the most), token width; initial noise of
+                               n_frames is [bpc_noise_size(model, n_frames)] floats */
   double fps;
   int has_lcm, has_ddim, has_flow;            /* samplers present (1 / 0) */
   int has_control_lcm, has_control_flow;      /* Phase ControlNets present */
@@ -87,6 +88,7 @@ typedef struct bpc_model_info {
   int phase_with_offset;                      /* the manifold carries B (B edits allowed) */
   int manifold_width;                         /* 2 P K (+ P K) */
   int n_components;
+  int frames_per_token;       /* > 0: time-invariant latent, ceil(n_frames / frames_per_token) tokens; 0: n_latent */
 } bpc_model_info;
 bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info);
 
@@ -104,6 +106,10 @@ typedef struct bpc_phase {
   float* S; /* phase shift (cycles) */
   float* B; /* offset */
 } bpc_phase;
+
+/* Floats of the initial noise z_T (and of each LCM re-noising) for a clip of n_frames frames: latent tokens of
+ * n_frames (n_latent, or ceil(n_frames / frames_per_token)) * latent_dim (0 on error). */
+size_t bpc_noise_size(const bpc_model* model, int n_frames);
 
 /* Floats per parameter (A, F, S or B) of a clip of n_frames frames: n_frames * parts * channels (0 on error). */
 size_t bpc_phase_size(const bpc_model* model, int n_frames);
@@ -151,7 +157,7 @@ typedef struct bpc_generate_params {
   const char* const* edits;
   int n_edits;
   double strength;               /* < 0 = model default (control_strength, 1.0) */
-  const float* initial_noise;    /* [n_latent * latent_dim] z_T or NULL (= from the seed) */
+  const float* initial_noise;    /* [bpc_noise_size(model, n_frames)] z_T or NULL (= from the seed) */
   int initial_noise_size;
 } bpc_generate_params;
 

@@ -74,7 +74,7 @@ struct GenerateParams {
   std::optional<double> guidance;  ///< LCM: the embedded w; DDIM / flow: the CFG scale (1 = no uncond. call)
   Mat control;                   ///< phase manifold [n_frames, manifold_width]; empty = no control
   std::optional<double> strength;  ///< ControlNet residual scale (default: model.json control_strength)
-  /// z_T [n_latent, latent_dim]; empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
+  /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
 };
@@ -114,8 +114,12 @@ class Model {
   int n_joints() const;       ///< J (skeleton)
   int text_dim() const;
   int max_words() const;
-  int n_latent() const;
+  int n_latent() const;         ///< the VAE's latent tokens at max_frames (the most a clip has)
   int latent_dim() const;
+  int frames_per_token() const;  ///< VAE frames_per_token: > 0 = time-invariant layout, 0 = n_latent always
+  /// Latent tokens of a clip of n_frames (1 .. max_frames): n_latent, or ceil(n_frames / frames_per_token)
+  /// with the time-invariant layout. z_T and every LCM re-noising are [latent_tokens(n_frames), latent_dim].
+  int latent_tokens(int n_frames) const;
   double fps() const;
   bool has_sampler(SamplerKind k) const;   ///< the denoiser of that sampler is present (ddim = denoiser_ddpm)
   bool has_control(SamplerKind k) const;   ///< a Phase ControlNet for that sampler is present

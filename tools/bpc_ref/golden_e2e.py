@@ -11,13 +11,19 @@
                    with w = 3, the model defaults: ddim 4 steps CFG 2.5, flow 4 steps CFG 2.0) + joint positions of lcm1
      e2e_control   Phase ControlNet on a given manifold: lcm 2 steps strength 1, flow 3 steps strength 0.5
      e2e_phase     the edit round trip: generate -> extract_phase -> apply_edits -> manifold -> generate
+     e2e_fpt       the time-invariant latent layout on the same weights: a copy of the model whose model.json
+                   sets vae time_aligned + frames_per_token 16 (n_latent 4 = ceil(64 / 16)) and the ControlNets'
+                   phase_encoder frames_per_token 16 (fpt_model_json); lcm 2 steps at 8 frames (1 token), flow 3
+                   steps + control strength 0.5 at 17 (2 tokens), ddim default at 33 (3 tokens)
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden_e2e [--model-out data/test_model] [--golden-out data/golden]
+        [--only-fpt]   (e2e_fpt.npz alone, from the existing data/test_model)
 """
 import argparse
 import json
 import os
 import shutil
+import tempfile
 
 import numpy as np
 import torch
@@ -159,16 +165,57 @@ def goldens(model_dir, out_dir):
     print("e2e golden total %.1f KB" % (total / 1e3))
 
 
+FPT = 16  # frames per latent token of the e2e_fpt variant: MAX_FRAMES / FPT = N_LATENT
+
+
+def fpt_model_json(meta):
+    """The test model's model.json turned into the time-invariant layout (same tensors, same files). The C++ test
+    (tests/test_pipeline.cpp, FramesPerToken*) makes the same edit."""
+    meta = json.loads(json.dumps(meta))
+    meta["components"]["vae"]["config"].update(time_aligned=True, frames_per_token=FPT)
+    for name in ("controlnet_lcm", "controlnet_flow"):
+        meta["components"][name]["config"]["phase_encoder"]["frames_per_token"] = FPT
+    return meta
+
+
+def goldens_fpt(model_dir, out_dir):
+    from .pipeline import Model
+    with tempfile.TemporaryDirectory() as tmp:
+        d = os.path.join(tmp, "model")
+        shutil.copytree(model_dir, d)
+        with open(os.path.join(model_dir, "model.json")) as f:
+            meta = fpt_model_json(json.load(f))
+        with open(os.path.join(d, "model.json"), "w") as f:
+            json.dump(meta, f, indent=1)
+        m = Model(d, double=True)
+        assert m.vae.tokens_for(8) == 1 and m.vae.tokens_for(17) == 2 and m.vae.tokens_for(33) == 3
+        g = generator("e2e_fpt")
+        emb = m.embed(TEXTS[0])
+        phase = (torch.randn(17, PHASE_ENC["phase_dim"], generator=g, dtype=torch.float32)).double()
+        arrays = {"in.frames_per_token": np.int64(FPT), "in.phase": f32(phase),
+                  "out.lcm2_8": f64(m.generate(emb, 8, 7, "lcm", steps=2)),
+                  "out.ddim_33": f64(m.generate(emb, 33, 5, "ddim")),
+                  "out.flow3_s05_17": f64(m.generate(emb, 17, 7, "flow", steps=3, guidance=2.0, phase=phase,
+                                                     strength=0.5))}
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "e2e_fpt.npz")
+    np.savez_compressed(path, **arrays)
+    print("wrote %s (%.1f KB)" % (path, os.path.getsize(path) / 1e3))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model-out", default=os.path.join(ROOT, "data", "test_model"))
     ap.add_argument("--golden-out", default=os.path.join(ROOT, "data", "golden"))
     ap.add_argument("--skip-model", action="store_true", help="reuse the existing model directory")
+    ap.add_argument("--only-fpt", action="store_true", help="write e2e_fpt.npz only (reuses the model directory)")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    if not args.skip_model:
-        build_model(args.model_out)
-    goldens(args.model_out, args.golden_out)
+    if not args.only_fpt:
+        if not args.skip_model:
+            build_model(args.model_out)
+        goldens(args.model_out, args.golden_out)
+    goldens_fpt(args.model_out, args.golden_out)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ float32-representable weights and inputs, float64 reference outputs.
 
 Registered into bpc_ref.golden (EXTRA_MODULES); regenerate with
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden --only model_vae model_vae_aligned model_text model_tokenize \
-        model_denoiser model_controlnet model_phase_extractor
+        model_denoiser model_controlnet model_phase_extractor model_vae_fpt model_controlnet_fpt \
+        model_phase_extractor_nonorm
 
 Each file stores the component's config as JSON text in the int64 array "in.config_json" (UTF-8 bytes), so
 the C++ test builds the component from exactly the config the reference used. Sizes are tiny (d 16, 3 layers)
@@ -67,6 +68,35 @@ def _vae():
 def _vae_aligned():
     """The time-aligned latent layout (window-pooled distribution tokens, interpolated frame queries)."""
     return _vae_case("model_vae_aligned", dict(VAE_CFG, time_aligned=True))
+
+
+VAE_FPT_CFG = {"nfeats": 10, "d_model": 8, "n_heads": 2, "ff_size": 16, "n_layers": 3, "latent_dim": 4,
+               "max_frames": 12, "time_aligned": True, "frames_per_token": 4, "n_latent": 3}
+
+
+@case("model_vae_fpt")
+def _vae_fpt():
+    """The time-invariant layout (frames_per_token 4, max_frames 12, so n_latent 3): encode at 5 frames (2 tokens)
+    and 12 (3 tokens), decode 1 frame (1 token), 7 (2) and 12 (3). Latent statistics with identical rows."""
+    g = generator("model_vae_fpt")
+    cfg = VAE_FPT_CFG
+    vae = randomize_(MotionVAE(cfg), g)
+    ld = cfg["latent_dim"]
+    out = {**weights(vae), "in.config_json": config_array(cfg)}
+    for name, t in (("x", 5), ("x_max", 12)):
+        x = randn(g, 1, t, cfg["nfeats"])
+        mu, logvar = vae.encode(x)
+        assert mu.shape[1] == vae.tokens_for(t)
+        out["in." + name] = f32(x[0])
+        out["out.mu" + name[1:]] = f64(mu[0])
+        out["out.logvar" + name[1:]] = f64(logvar[0])
+    for t in (1, 7, 12):
+        z = randn(g, 1, vae.tokens_for(t), ld)
+        out["in.z_%d" % t] = f32(z[0])
+        out["out.decoded_%d" % t] = f64(vae.decode(z, t)[0])
+    out["w.latent_mean"] = f32(randn(g, 1, ld, scale=0.3).expand(cfg["n_latent"], ld))
+    out["w.latent_std"] = f32((randn(g, 1, ld, scale=0.1).abs() + 0.5).expand(cfg["n_latent"], ld))
+    return out
 
 
 @case("model_text")
@@ -162,12 +192,47 @@ def _controlnet():
     return out
 
 
-@case("model_phase_extractor")
-def _phase_extractor():
-    g = generator("model_phase_extractor")
-    ext = randomize_(PhaseExtractor(PAE_CFG), g)
+@case("model_controlnet_fpt")
+def _controlnet_fpt():
+    """frames_per_token 4 (n_latent 4 = 16 frames at most): the phase encoder pools 11 frames into 3 bins, 3 into
+    1, 16 into 4; residuals of a 3-token z ([5, d]); an LCM backbone ("b.*") on 3 tokens (fewer than n_latent:
+    the time / text tokens keep query_pos[n_latent], [n_latent + 1]) plain and controlled, and on 1 token."""
+    g = generator("model_controlnet_fpt")
+    dcfg = dict(DEN_CFG, d_model=8, ff_size=16, time_dim=8, guidance_dim=8)
+    pcfg = dict(PE_CFG, channels=[6], frames_per_token=4)
+    cfg = {"denoiser": dcfg, "phase_encoder": pcfg, "cond_hidden": 8}
+    cn = randomize_(PhaseControlNet(cfg), g)
+    den = randomize_(Denoiser(dcfg), g)
+    ld = dcfg["latent_dim"]
+    t = torch.tensor([699.0], dtype=torch.float64)
+    w = torch.tensor([5.5], dtype=torch.float64)
+    strength = 0.75
+    text = randn(g, 1, dcfg["text_dim"])
+    out = {**weights(cn), **weights(den, "b."), "in.config_json": config_array(cfg), "in.text": f32(text[0]),
+           "in.t": np.float32(699.0), "in.w": np.float32(5.5), "in.strength": np.float32(strength)}
+    for name, frames in (("phase", 11), ("phase_short", 3), ("phase_max", 16)):
+        phase = randn(g, 1, frames, pcfg["phase_dim"])
+        out["in." + name] = f32(phase[0])
+        out["out.control" + name[5:]] = f64(cn.control_embedding(phase, torch.tensor([frames]))[0])
+    phase = torch.from_numpy(out["in.phase"]).double()[None]
+    out["out.g"] = f64(cn.phase_encoder(phase, torch.tensor([11]))[0])
+    control = cn.control_embedding(phase, torch.tensor([11]))
+    z = randn(g, 1, control.shape[1], ld)
+    res = cn(z, t, text, control, guidance=w, strength=strength)
+    out["in.z"] = f32(z[0])
+    for l, r in enumerate(res):
+        out["out.residual.%d" % l] = f64(r[0])
+    out["out.eps_controlled"] = f64(den(z, t, text, guidance=w, residuals=res)[0])
+    out["out.eps_plain"] = f64(den(z, t, text, guidance=w)[0])
+    out["out.eps_plain_1"] = f64(den(z[:, :1], t, text, guidance=w)[0])
+    return out
+
+
+def _phase_extractor_case(name, cfg):
+    g = generator(name)
+    ext = randomize_(PhaseExtractor(cfg), g)
     nfeats = 20
-    out = {**weights(ext), "in.config_json": config_array(PAE_CFG)}
+    out = {**weights(ext), "in.config_json": config_array(cfg)}
     for name, t in (("", 30), ("_short", 3)):
         feats = randn(g, 1, t, nfeats)
         p = ext.extract(feats)
@@ -183,3 +248,15 @@ def _phase_extractor():
         out["out.decode.%s" % part] = f64(y[0].T)         # [N, C_part]
         out["out.curves.%s" % part] = f64(curves[0].T)    # [N, K]
     return out
+
+
+@case("model_phase_extractor")
+def _phase_extractor():
+    return _phase_extractor_case("model_phase_extractor", PAE_CFG)
+
+
+@case("model_phase_extractor_nonorm")
+def _phase_extractor_nonorm():
+    """PAE norm "none" (no LayerNorm after enc_conv1 / dec_conv1, no enc_norm1 / dec_norm1 tensors); window 11."""
+    return _phase_extractor_case("model_phase_extractor_nonorm",
+                                 dict(PAE_CFG, pae=dict(PAE_CFG["pae"], norm="none", window=11)))

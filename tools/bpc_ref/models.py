@@ -25,7 +25,7 @@ def _table(n, d, std=0.02):
 def latent_tokens(n_frames, n_latent, frames_per_token=0):
     """Number of latent tokens for a clip of n_frames: n_latent (the whole clip in n_latent segments) or, with
     frames_per_token > 0 (the time-invariant layout), ceil(n_frames / frames_per_token), each token covering
-    a fixed duration. The C++ twin is bpc::model::latent_tokens (include/bpc/model/vae.hpp)."""
+    a fixed duration. The C++ twin is bpc::model::latent_tokens (include/bpc/model/model_config.hpp)."""
     if frames_per_token <= 0:
         return n_latent
     return max(1, min(n_latent, -(-n_frames // frames_per_token)))

@@ -328,7 +328,11 @@ int cmd_inspect(const Args& a) {
   std::printf("motion     %d features, %d joints, %g fps, 1 to %d frames\n", m.n_features(), m.n_joints(), m.fps(),
               m.max_frames());
   std::printf("text       %d-dim embedding, at most %d words\n", m.text_dim(), m.max_words());
-  std::printf("latent     [%d, %d]\n", m.n_latent(), m.latent_dim());
+  if (m.frames_per_token() > 0)
+    std::printf("latent     [n, %d], n = ceil(frames / %d), at most %d\n", m.latent_dim(), m.frames_per_token(),
+                m.n_latent());
+  else
+    std::printf("latent     [%d, %d]\n", m.n_latent(), m.latent_dim());
   std::string samplers;
   for (bpc::SamplerKind k : {bpc::SamplerKind::LCM, bpc::SamplerKind::DDIM, bpc::SamplerKind::Flow})
     if (m.has_sampler(k))

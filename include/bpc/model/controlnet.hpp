@@ -27,7 +27,7 @@ class PhaseControlNet {
  public:
   struct Workspace {
     PhaseEncoder::Workspace pe;
-    Mat g, h1, h2;             ///< control MLP [n_latent, *]
+    Mat g, h1, h2;             ///< control MLP [n, *] (n latent tokens)
     Denoiser::Workspace trunk;
     Mat zc;                    ///< z + control
     std::vector<Mat> blocks;   ///< trunk block outputs
@@ -47,7 +47,8 @@ class PhaseControlNet {
     detail::check_scope_used(w, "PhaseControlNet");
   }
 
-  /// MLP(phase_encoder(P)): phase [T, phase_dim] -> control [n_latent, latent_dim] (added to z_t).
+  /// MLP(phase_encoder(P)): phase [T, phase_dim] -> control [n, latent_dim], n = phase_encoder().tokens_for(T)
+  /// (n_latent unless frames_per_token is set), added to z_t.
   void control_embedding(const MatRef& phase, Mat& control, Workspace& ws) const {
     nn::serial([&] {  // small products: single-threaded (nn/parallel.hpp)
       phase_encoder_.forward(phase, ws.g, ws.pe);
@@ -59,17 +60,20 @@ class PhaseControlNet {
     });
   }
 
-  /// The n_layers residuals strength * controlnet_blocks[l](block_l) [n_latent + 2, d] of the trunk run on
-  /// z + control (models.PhaseControlNet.forward). `guidance` as for Denoiser::forward.
+  /// The n_layers residuals strength * controlnet_blocks[l](block_l) [n + 2, d] of the trunk run on
+  /// z + control (models.PhaseControlNet.forward); z and control [n, latent_dim], 1 <= n <= n_latent.
+  /// `guidance` as for Denoiser::forward.
   void residuals(const MatRef& z, double timestep, const MatRef& text_emb, const MatRef& control,
                  std::optional<double> guidance, double strength, std::vector<Mat>& out, Workspace& ws) const {
     const auto& dc = c_.denoiser;
-    detail::check_shape(z, dc.n_latent, dc.latent_dim, "PhaseControlNet", "z");
-    detail::check_shape(control, dc.n_latent, dc.latent_dim, "PhaseControlNet", "control embedding");
-    ws.zc.resize(dc.n_latent, dc.latent_dim);
+    BPC_CHECK(z.rows() >= 1 && z.rows() <= dc.n_latent, "PhaseControlNet: ", z.rows(),
+              " latent tokens, the model takes 1 to ", dc.n_latent);
+    detail::check_shape(z, z.rows(), dc.latent_dim, "PhaseControlNet", "z");
+    detail::check_shape(control, z.rows(), dc.latent_dim, "PhaseControlNet", "control embedding");
+    ws.zc.resize(z.rows(), dc.latent_dim);
     ws.zc = z + control;
     if (out.size() != blocks_.size()) out.resize(blocks_.size());
-    nn::serial([&] {  // n_latent + 2 tokens: single-threaded (nn/parallel.hpp)
+    nn::serial([&] {  // n + 2 tokens: single-threaded (nn/parallel.hpp)
       trunk_.trunk(ws.zc, timestep, text_emb, guidance, ws.blocks, ws.trunk);
       const float s = static_cast<float>(strength);
       for (size_t l = 0; l < blocks_.size(); ++l) {

@@ -15,8 +15,10 @@
 
 namespace bpc::model {
 
-/// Denoiser: tokens [latent_pre(z) (n_latent rows); time token; text token] + query_pos -> skip transformer
-/// encoder -> latent_post of the first n_latent tokens. The time token is
+/// Denoiser: tokens [latent_pre(z) (n rows); time token; text token] + positions [query_pos[0..n-1];
+/// query_pos[n_latent]; query_pos[n_latent + 1]] -> skip transformer encoder -> latent_post of the first n
+/// tokens. z has n <= n_latent rows (fewer: a shorter clip of a time-invariant VAE, whose token count follows
+/// the length; the time and text tokens keep their positions). The time token is
 /// time_linear_2(silu(time_linear_1(sinusoid(t, time_dim) [+ cond_proj(guidance_embedding(w))]))).
 /// Tensors: latent_pre, time_linear_1, time_linear_2, cond_proj (no bias; only when guidance_dim > 0),
 /// text_proj, query_pos [n_latent + 2, d], transformer.*, latent_post (with_head only; with_head also
@@ -27,8 +29,8 @@ class Denoiser {
  public:
   struct Workspace {
     nn::SkipTransformer::Scratch st;
-    Mat x;                    ///< tokens [n_latent + 2, d]
-    Mat lat;                  ///< [n_latent, d]
+    Mat x;                    ///< tokens [n + 2, d]
+    Mat lat;                  ///< [n, d]
     Mat temb, gemb, tc, t1, t2;  ///< time-token pipeline [1, *]
     Mat text;                 ///< [1, d]
   };
@@ -50,10 +52,10 @@ class Denoiser {
     if (with_head) detail::check_scope_used(w, "Denoiser");  // the trunk lives inside a ControlNet's file
   }
 
-  /// Prediction (epsilon or velocity) out [n_latent, latent_dim] for z [n_latent, latent_dim] at time-step
+  /// Prediction (epsilon or velocity) out [n, latent_dim] for z [n, latent_dim] (1 <= n <= n_latent) at time-step
   /// value `timestep` (DDPM step 0..999, or 1000 t for flow), text_emb [1, text_dim] (zeros = unconditional).
   /// `guidance`: the LCM guidance scale w, required when guidance_dim > 0 (ignored otherwise, as in Python).
-  /// `residuals`: nullable; n_layers ControlNet residuals [n_latent + 2, d] added to the block outputs.
+  /// `residuals`: nullable; n_layers ControlNet residuals [n + 2, d] added to the block outputs.
   void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
                const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
     BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
@@ -61,11 +63,11 @@ class Denoiser {
     nn::serial([&] {
       tokens(z, timestep, text_emb, guidance, ws);
       transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
-      latent_post_.forward(ws.x.topRows(c_.n_latent), out);
+      latent_post_.forward(ws.x.topRows(z.rows()), out);
     });
   }
 
-  /// The transformer's n_layers block outputs [n_latent + 2, d] (ControlNet trunk; the final norm, when
+  /// The transformer's n_layers block outputs [n + 2, d] (ControlNet trunk; the final norm, when
   /// there is one, is not part of the blocks).
   void trunk(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
              std::vector<Mat>& blocks, Workspace& ws) const {
@@ -75,10 +77,12 @@ class Denoiser {
     });
   }
 
-  /// The input tokens into ws.x [n_latent + 2, d] (models.Denoiser.tokens).
+  /// The input tokens into ws.x [n + 2, d], n = z.rows() (models.Denoiser.tokens).
   void tokens(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
               Workspace& ws) const {
-    detail::check_shape(z, c_.n_latent, c_.latent_dim, "Denoiser", "z");
+    BPC_CHECK(z.rows() >= 1 && z.rows() <= c_.n_latent, "Denoiser: ", z.rows(),
+              " latent tokens, the model takes 1 to ", c_.n_latent);
+    detail::check_shape(z, z.rows(), c_.latent_dim, "Denoiser", "z");
     detail::check_shape(text_emb, 1, c_.text_dim, "Denoiser", "text embedding");
     detail::timestep_sinusoid_into(ws.temb, timestep, c_.time_dim);
     if (c_.guidance_dim > 0) {
@@ -93,12 +97,11 @@ class Denoiser {
     time_linear_2_.forward(ws.t1, ws.t2);
     text_proj_.forward(text_emb, ws.text);
     latent_pre_.forward(z, ws.lat);
-    const std::int64_t n = c_.n_latent;
+    const std::int64_t n = z.rows(), nmax = c_.n_latent;
     ws.x.resize(n + 2, c_.d_model);
-    ws.x.topRows(n) = ws.lat;
-    ws.x.row(n) = ws.t2;
-    ws.x.row(n + 1) = ws.text;
-    ws.x += query_pos_;
+    ws.x.topRows(n) = ws.lat + query_pos_.topRows(n);
+    ws.x.row(n) = ws.t2 + query_pos_.row(nmax);
+    ws.x.row(n + 1) = ws.text + query_pos_.row(nmax + 1);
   }
 
   const DenoiserConfig& config() const { return c_; }

@@ -5,6 +5,7 @@
 // Keys are exactly those of tools/bpc_ref/models.py / phase.py (the dicts exported by tools/bpc_ref/export.py).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <optional>
@@ -73,16 +74,37 @@ inline void check_shape(const MatRef& m, std::int64_t rows, std::int64_t cols, c
   BPC_CHECK(m.rows() == rows && m.cols() == cols, who, ": ", what, " is [", m.rows(), ", ", m.cols(), "], expected [",
             rows, ", ", cols, "]");
 }
+inline std::int64_t non_negative_or(const Config& c, const std::string& key, std::int64_t fallback) {
+  const std::int64_t v = c.int_or(key, fallback);
+  BPC_CHECK(v >= 0, c.where(), ".", key, ": must be >= 0, got ", v);
+  return v;
+}
 }  // namespace detail
 
-/// MotionVAE: nfeats, d_model, n_heads, ff_size, n_layers, n_latent, latent_dim, max_frames.
+/// Number of latent tokens of a clip of n_frames: n_latent (the whole clip in n_latent segments) or, with
+/// frames_per_token > 0 (the time-invariant layout), ceil(n_frames / frames_per_token) clamped to
+/// [1, n_latent], each token covering a fixed duration. Twin of bpc_ref.models.latent_tokens.
+inline std::int64_t latent_tokens(std::int64_t n_frames, std::int64_t n_latent, std::int64_t frames_per_token) {
+  if (frames_per_token <= 0) return n_latent;
+  const std::int64_t n = (n_frames + frames_per_token - 1) / frames_per_token;  // ceil for n_frames >= 0
+  return std::max<std::int64_t>(1, std::min(n_latent, n));
+}
+
+/// MotionVAE: nfeats, d_model, n_heads, ff_size, n_layers, n_latent, latent_dim, max_frames, optional
+/// time_aligned (default false) and frames_per_token (default 0; needs time_aligned; then n_latent must be
+/// ceil(max_frames / frames_per_token)).
 struct VaeConfig {
   std::int64_t nfeats = 0, d_model = 0, n_heads = 0, ff_size = 0, n_layers = 0, n_latent = 0, latent_dim = 0,
                max_frames = 0;
   bool time_aligned = false;  ///< latent token i covers the i-th of n_latent equal segments (see MotionVAE)
+  /// > 0: time-invariant layout, every token covers this many frames (a clip has tokens_for(T) tokens).
+  std::int64_t frames_per_token = 0;
+  /// Latent tokens of a clip of n_frames (n_latent unless frames_per_token is set).
+  std::int64_t tokens_for(std::int64_t n_frames) const { return latent_tokens(n_frames, n_latent, frames_per_token); }
   static VaeConfig from(const Config& c) {
     VaeConfig v;
     v.time_aligned = c.bool_or("time_aligned", false);
+    v.frames_per_token = detail::non_negative_or(c, "frames_per_token", 0);
     v.nfeats = detail::positive(c, "nfeats");
     v.d_model = detail::positive(c, "d_model");
     v.n_heads = detail::positive(c, "n_heads");
@@ -91,6 +113,12 @@ struct VaeConfig {
     v.n_latent = detail::positive(c, "n_latent");
     v.latent_dim = detail::positive(c, "latent_dim");
     v.max_frames = detail::positive(c, "max_frames");
+    if (v.frames_per_token > 0) {
+      BPC_CHECK(v.time_aligned, c.where(), ".frames_per_token: needs time_aligned");
+      const std::int64_t want = (v.max_frames + v.frames_per_token - 1) / v.frames_per_token;
+      BPC_CHECK(v.n_latent == want, c.where(), ".n_latent: ", v.n_latent, " must be ceil(max_frames / frames_per_token) = ",
+                want);
+    }
     return v;
   }
   nn::SkipTransformerConfig transformer(bool decoder) const {
@@ -135,10 +163,13 @@ struct DenoiserConfig {
   }
 };
 
-/// PhaseEncoder: phase_dim, channels (list), kernel (odd), n_latent, latent_dim.
+/// PhaseEncoder: phase_dim, channels (list), kernel (odd), n_latent, latent_dim, optional frames_per_token
+/// (the VAE's; default 0: always n_latent bins).
 struct PhaseEncoderConfig {
-  std::int64_t phase_dim = 0, kernel = 0, n_latent = 0, latent_dim = 0;
+  std::int64_t phase_dim = 0, kernel = 0, n_latent = 0, latent_dim = 0, frames_per_token = 0;
   std::vector<std::int64_t> channels;
+  /// Pooling bins (= latent tokens) for a phase of n_frames.
+  std::int64_t tokens_for(std::int64_t n_frames) const { return latent_tokens(n_frames, n_latent, frames_per_token); }
   static PhaseEncoderConfig from(const Config& c) {
     PhaseEncoderConfig v;
     v.phase_dim = detail::positive(c, "phase_dim");
@@ -149,6 +180,7 @@ struct PhaseEncoderConfig {
     BPC_CHECK(v.kernel % 2 == 1, c.where(), ".kernel: must be odd (same-length convolutions), got ", v.kernel);
     v.n_latent = detail::positive(c, "n_latent");
     v.latent_dim = detail::positive(c, "latent_dim");
+    v.frames_per_token = detail::non_negative_or(c, "frames_per_token", 0);
     return v;
   }
 };
@@ -170,10 +202,13 @@ struct ControlNetConfig {
   }
 };
 
-/// PeriodicAutoencoder (one body part): in_channels, hidden, channels (K), window (N, odd), fps.
+/// PeriodicAutoencoder (one body part): in_channels, hidden, channels (K), window (N, odd), fps, optional norm
+/// ("layer", the default: DeepPhase's LayerNorm over the window after enc_conv1 and dec_conv1; "none": no
+/// norms, and no enc_norm1.* / dec_norm1.* tensors).
 struct PaeConfig {
   std::int64_t in_channels = 0, hidden = 0, channels = 0, window = 0;
   double fps = 0;
+  bool layer_norm = true;  ///< norm "layer" (true) or "none"
   /// From the extractor's "pae" object (which has no in_channels: it comes from the part's feature list).
   static PaeConfig from(const Config& c, std::int64_t in_channels) {
     PaeConfig v;
@@ -185,6 +220,9 @@ struct PaeConfig {
               v.window);
     v.fps = c.at_float("fps");
     BPC_CHECK(v.fps > 0, c.where(), ".fps: must be positive, got ", v.fps);
+    const std::string norm = c.string_or("norm", "layer");
+    BPC_CHECK(norm == "layer" || norm == "none", c.where(), ".norm: must be 'layer' or 'none', got '", norm, "'");
+    v.layer_norm = norm == "layer";
     return v;
   }
 };

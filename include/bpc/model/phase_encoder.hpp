@@ -1,5 +1,5 @@
 // bpc/model/phase_encoder.hpp - the phase encoder of the Phase ControlNet (bpc_ref.models.PhaseEncoder):
-// phase manifold P [T, phase_dim] -> g [n_latent, latent_dim].
+// phase manifold P [T, phase_dim] -> g [n, latent_dim] (n = tokens_for(T): n_latent unless frames_per_token).
 #pragma once
 
 #include <string>
@@ -27,7 +27,8 @@ inline void adaptive_avg_pool_rows(const MatRef& x, std::int64_t n, Mat& y) {
   }
 }
 
-/// Conv1d stack (kernel k, padding k / 2, SiLU after each), adaptive average pooling into n_latent bins,
+/// Conv1d stack (kernel k, padding k / 2, SiLU after each), adaptive average pooling into one bin per latent
+/// token (tokens_for(T): n_latent, or ceil(T / frames_per_token) with the VAE's time-invariant layout),
 /// projection `proj`. Tensors: convs.{i}.weight [c_{i+1}, c_i, k], convs.{i}.bias, proj.
 /// At batch size 1 Python's re-masking after each conv is the convolution's zero padding, so no mask here.
 class PhaseEncoder {
@@ -35,7 +36,7 @@ class PhaseEncoder {
   struct Workspace {
     std::vector<nn::Conv1d::Scratch> conv;  ///< one im2col buffer per conv (their widths differ)
     std::vector<Mat> h;  ///< output of conv i [T, channels[i]]
-    Mat pooled;  ///< [n_latent, c_last]
+    Mat pooled;  ///< [n, c_last]
   };
 
   PhaseEncoder() = default;
@@ -49,7 +50,10 @@ class PhaseEncoder {
     proj_ = nn::Linear(w.scope("proj."), in, c.latent_dim);
   }
 
-  /// phase [T, phase_dim] (T >= 1) -> g [n_latent, latent_dim].
+  /// Pooling bins (= latent tokens) for a phase of n_frames.
+  std::int64_t tokens_for(std::int64_t n_frames) const { return c_.tokens_for(n_frames); }
+
+  /// phase [T, phase_dim] (T >= 1) -> g [tokens_for(T), latent_dim].
   void forward(const MatRef& phase, Mat& g, Workspace& ws) const {
     BPC_CHECK(phase.cols() == c_.phase_dim, "PhaseEncoder: phase has ", phase.cols(), " columns, the model takes ",
               c_.phase_dim);
@@ -61,7 +65,7 @@ class PhaseEncoder {
       else convs_[i].forward(ws.h[i - 1], ws.h[i], ws.conv[i]);
       nn::silu_(ws.h[i]);
     }
-    adaptive_avg_pool_rows(ws.h.back(), c_.n_latent, ws.pooled);
+    adaptive_avg_pool_rows(ws.h.back(), tokens_for(phase.rows()), ws.pooled);
     proj_.forward(ws.pooled, g);
   }
 

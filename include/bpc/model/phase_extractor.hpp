@@ -35,7 +35,8 @@ namespace bpc::model {
 
 /// One body part's periodic autoencoder. Tensors (models.PeriodicAutoencoder): enc_conv1 [hidden, C, N],
 /// enc_norm1 (LayerNorm over the N frames of a window), enc_conv2 [K, hidden, N], phase_fc.{k} (Linear N -> 2),
-/// dec_conv1 [hidden, K, N], dec_norm1, dec_conv2 [C, hidden, N].
+/// dec_conv1 [hidden, K, N], dec_norm1, dec_conv2 [C, hidden, N]. With config norm "none" both LayerNorms are
+/// the identity and enc_norm1.* / dec_norm1.* do not exist.
 class PeriodicAutoencoder {
  public:
   /// Per-window buffers of the encoder (one per thread).
@@ -60,8 +61,10 @@ class PeriodicAutoencoder {
     w1_.resize(cin, n * hid);
     for (std::int64_t i = 0; i < n; ++i) w1_.middleCols(i * hid, hid) = w1.middleRows(i * cin, cin);
     b1_ = w.take_vec("enc_conv1.bias", hid).transpose();
-    g1_ = w.take_vec("enc_norm1.weight", n);
-    be1_ = w.take_vec("enc_norm1.bias", n);
+    if (c.layer_norm) {
+      g1_ = w.take_vec("enc_norm1.weight", n);
+      be1_ = w.take_vec("enc_norm1.bias", n);
+    }
     const Mat w2 = w.take_conv1d("enc_conv2.weight", k, hid, n);  // [N * hidden, K], row i * hidden + o
     w2_.resize(n * k, hid);                                        // [N * K, hidden], row i * K + q = w[q, :, i]
     for (std::int64_t i = 0; i < n; ++i) w2_.middleRows(i * k, k) = w2.middleRows(i * hid, hid).transpose();
@@ -74,8 +77,10 @@ class PeriodicAutoencoder {
       fc_b_[j] = w.take_vec(p + "bias", 2).cast<double>();
     }
     dec_conv1_ = nn::Conv1d(w.scope("dec_conv1."), k, hid, n, 1, half_);
-    dec_g1_ = w.take_vec("dec_norm1.weight", n);
-    dec_b1_ = w.take_vec("dec_norm1.bias", n);
+    if (c.layer_norm) {
+      dec_g1_ = w.take_vec("dec_norm1.weight", n);
+      dec_b1_ = w.take_vec("dec_norm1.bias", n);
+    }
     dec_conv2_ = nn::Conv1d(w.scope("dec_conv2."), hid, cin, n, 1, half_);
     // DFT tables for bins 0..N/2 and the bin frequencies m / seconds, seconds = (N - 1) / fps.
     const std::int64_t nb = n / 2 + 1;
@@ -144,16 +149,18 @@ class PeriodicAutoencoder {
                                     : suf.data() + ((t + j) * n + half_ - j) * hid;
       s.e.row(j) = Eigen::Map<const RowVec>(src, hid) + b1_;
     }
-    // LayerNorm over the window's frames (per channel; weight and bias per frame), then ELU.
-    s.mean.resize(1, hid);
-    s.inv.resize(1, hid);
-    const float inv_n = 1.0f / static_cast<float>(n);
-    s.mean = s.e.colwise().sum() * inv_n;
-    s.e.rowwise() -= s.mean;
-    s.inv = (s.e.array().square().colwise().sum() * inv_n + 1e-5f).rsqrt().matrix();
-    s.e.array().rowwise() *= s.inv.array();
-    s.e.array().colwise() *= g1_.array();
-    s.e.array().colwise() += be1_.array();
+    // LayerNorm over the window's frames (per channel; weight and bias per frame; norm "layer"), then ELU.
+    if (c_.layer_norm) {
+      s.mean.resize(1, hid);
+      s.inv.resize(1, hid);
+      const float inv_n = 1.0f / static_cast<float>(n);
+      s.mean = s.e.colwise().sum() * inv_n;
+      s.e.rowwise() -= s.mean;
+      s.inv = (s.e.array().square().colwise().sum() * inv_n + 1e-5f).rsqrt().matrix();
+      s.e.array().rowwise() *= s.inv.array();
+      s.e.array().colwise() *= g1_.array();
+      s.e.array().colwise() += be1_.array();
+    }
     nn::elu_(s.e);
     // Conv 2 (hidden -> K) on the window's own activations, zero padding inside the window:
     // h = W2 [N * K, hidden] * e^T, l[q, j] = b2[q] + sum_i h[i * K + q, j + i - N/2] over the valid taps.
@@ -204,11 +211,13 @@ class PeriodicAutoencoder {
         curves(j, q) = static_cast<float>(
             amp[q] * std::sin(2.0 * M_PI * (static_cast<double>(freq[q]) * args_[j] + shift[q])) + offset[q]);
     dec_conv1_.forward(curves, s.h, s.c1);
-    for (std::int64_t o = 0; o < s.h.cols(); ++o) {  // LayerNorm over time per channel, then ELU
+    for (std::int64_t o = 0; o < s.h.cols(); ++o) {  // LayerNorm over time per channel (norm "layer"), then ELU
       auto col = s.h.col(o).array();
-      const float mean = col.mean();
-      const float var = (col - mean).square().mean();
-      col = (col - mean) * (1.0f / std::sqrt(var + 1e-5f)) * dec_g1_.array() + dec_b1_.array();
+      if (c_.layer_norm) {
+        const float mean = col.mean();
+        const float var = (col - mean).square().mean();
+        col = (col - mean) * (1.0f / std::sqrt(var + 1e-5f)) * dec_g1_.array() + dec_b1_.array();
+      }
       col = (col > 0.0f).select(col, col.expm1());
     }
     dec_conv2_.forward(s.h, y, s.c2);
