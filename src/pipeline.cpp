@@ -166,8 +166,9 @@ Model Model::load(const std::string& dir_in) {
   }
   const Config meta = Config::load(json_path);
   m->format_version = static_cast<int>(meta.at_int("format_version"));
-  BPC_CHECK(m->format_version == kModelFormatVersion, where, ": model.json format_version ", m->format_version,
-            " is not supported (this library reads version ", kModelFormatVersion, ")");
+  BPC_CHECK(m->format_version >= kMinModelFormatVersion && m->format_version <= kModelFormatVersion, where,
+            ": model.json format_version ", m->format_version, " is not supported (this library reads versions ",
+            kMinModelFormatVersion, " to ", kModelFormatVersion, ")");
   m->name = meta.string_or("name", "");
   const std::string uncond = meta.string_or("unconditional_text", "zeros");
   BPC_CHECK(uncond == "zeros", where, ": unconditional_text '", uncond, "' is not supported (only \"zeros\")");
@@ -399,7 +400,9 @@ Mat Model::denormalise(const MatRef& f) const {
   return out;
 }
 
-Mat Model::load_bvh_features(const std::string& path) const { return skel::bvh_to_features(path, impl_->skeleton); }
+Mat Model::load_bvh_features(const std::string& path) const {
+  return skel::bvh_to_control_features(path, impl_->skeleton);
+}
 
 phase::PhaseParams Model::edit_params(const phase::PhaseParams& params,
                                       const std::vector<phase::PhaseEdit>& edits) const {
@@ -430,13 +433,24 @@ Mat Model::apply_edits(const phase::PhaseParams& params, const std::vector<phase
   return manifold(edit_params(params, edits));
 }
 
+namespace {
+/// The skeleton motion of a generated motion: features_to_motion, then the foot lock when the motion asks for
+/// it. The one place that turns features into what a user sees (positions, BVH, JSON).
+skel::Motion skeleton_motion(const Motion& m, const skel::Skeleton& s) {
+  skel::Motion sm = skel::features_to_motion(m.features, s);
+  if (m.foot_lock) skel::foot_lock(sm, s, skel::foot_contacts(m.features, s));
+  return sm;
+}
+}  // namespace
+
 void Model::kinematics(Motion& m) const {
   const auto& s = impl_->skeleton;
   BPC_CHECK(m.features.cols() == n_features(), "kinematics: features have ", m.features.cols(), " columns, the model ",
             n_features());
   const int T = static_cast<int>(m.features.rows()), J = s.n_joints();
-  const auto pos = skel::recover_from_ric(m.features, s);
-  const auto rot = skel::features_to_local_rotations(m.features, s);
+  const skel::Motion sm = skeleton_motion(m, s);
+  const auto& pos = sm.positions;
+  const auto& rot = sm.rotations;
   m.positions.resize(T, J * 3);
   m.rotations.resize(T, J * 4);
   for (int t = 0; t < T; ++t)
@@ -453,11 +467,11 @@ void Model::kinematics(Motion& m) const {
 
 std::string Model::to_bvh(const Motion& m) const {
   BPC_CHECK(m.features.rows() >= 1, "BVH output: empty motion");
-  return skel::motion_to_bvh(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton);
+  return skel::motion_to_bvh(skeleton_motion(m, impl_->skeleton), impl_->skeleton);
 }
 std::string Model::to_json(const Motion& m, int indent) const {
   BPC_CHECK(m.features.rows() >= 1, "JSON output: empty motion");
-  return skel::motion_to_json_string(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton, indent);
+  return skel::motion_to_json_string(skeleton_motion(m, impl_->skeleton), impl_->skeleton, indent);
 }
 namespace {
 void write_text(const std::string& path, const std::string& text, const char* what) {
@@ -607,6 +621,7 @@ const Motion& Context::generate_features(const GenerateParams& p) {
   c.last.positions.resize(0, 0);
   c.last.rotations.resize(0, 0);
   c.last.fps = model.fps();
+  c.last.foot_lock = p.foot_lock;
   c.has_last = true;
   return c.last;
 }

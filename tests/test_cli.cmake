@@ -131,6 +131,10 @@ else()
     "generate|--model|/nonexistent/model|--text|${_t}|--frames|8|--out|${_o}/x.bvh")
   bpc_cli_test(phase_missing_file 1 "BVH file '/nonexistent.bvh' not found" "phase|/nonexistent.bvh|--model|${_m}")
   bpc_cli_test(phase_no_file 2 "phase needs exactly one BVH file" "phase|--model|${_m}")
+  # issue 10: five extract -> edit -> regenerate rounds keep the frame count (tests/test_roundtrip.cmake)
+  add_test(NAME cli_control_round_trip COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:bpc_cli> -DMODEL=${_m}
+           -DWORK=${_o}/roundtrip -DFRAMES=24 -P ${CMAKE_CURRENT_SOURCE_DIR}/test_roundtrip.cmake)
+  set_tests_properties(cli_control_round_trip PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
   if(NOT EXISTS ${CMAKE_SOURCE_DIR}/data/model)
     bpc_cli_test(no_default_model 1 "default model directory '.*data/model' does not exist" "inspect"
       -DUNSET_MODEL_ENV=1)

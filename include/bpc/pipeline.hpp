@@ -43,7 +43,9 @@ class Skeleton;
 }
 
 /// The model directory's format version this library reads (model.json "format_version").
-constexpr int kModelFormatVersion = 1;
+constexpr int kModelFormatVersion = 2;
+/// The oldest model.json "format_version" this library still reads (1: no frames_per_token / PAE norm keys).
+constexpr int kMinModelFormatVersion = 1;
 
 /// One component of a model directory (model.json "components" entry + what the loader found).
 struct ComponentInfo {
@@ -77,6 +79,10 @@ struct GenerateParams {
   /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
+  /// Foot-skating clean-up (skel::foot_lock, include/bpc/skeleton/foot_lock.hpp) in the positions, BVH and JSON
+  /// made from the motion: contact feet are pinned and the root re-solved on the ground plane, feet kept above
+  /// the floor. Joint rotations and the features are never changed. false = the motion exactly as decoded.
+  bool foot_lock = true;
 };
 
 /// A generated motion. Features are at the model's fps, one row per frame.
@@ -86,6 +92,7 @@ struct Motion {
   Mat positions;      ///< [T, J * 3] global joint positions, metres (recover_from_ric); empty from generate_features
   Mat rotations;      ///< [T, J * 4] local joint rotations, unit quaternions w x y z (joint 0 global)
   double fps = 20;
+  bool foot_lock = true;  ///< GenerateParams::foot_lock of the generation: applied to positions, BVH, JSON
   int n_frames() const { return static_cast<int>(features.rows()); }
 };
 
@@ -139,8 +146,9 @@ class Model {
   Mat normalise(const MatRef& features) const;
   Mat denormalise(const MatRef& features_norm) const;
 
-  /// A user's reference motion: BVH file -> unnormalised features [T - 1, D] at the model's fps
-  /// (skel::bvh_to_features). Normalise before extract_phase.
+  /// A user's reference motion: BVH file of T frames (at the model's fps after resampling) -> unnormalised
+  /// features [T, D] (skel::bvh_to_control_features: the last row's velocities extrapolated), so that a motion
+  /// generated at T frames and read back as control is T frames again. Normalise before extract_phase.
   Mat load_bvh_features(const std::string& path) const;
   /// Edits (strings, phase::parse_edit grammar, or structs) applied in order; returns the edited parameters.
   phase::PhaseParams edit_params(const phase::PhaseParams& params, const std::vector<phase::PhaseEdit>& edits) const;

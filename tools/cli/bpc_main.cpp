@@ -45,12 +45,13 @@ const char* kUsage =
     "\n"
     "commands:\n"
     "  generate --text TEXT [--frames N] [--seed N] [--sampler lcm|ddim|flow] [--steps N] [--guidance X]\n"
-    "           [--control REF.bvh] [--edit EDIT]... [--strength X] [--out OUT.bvh] [--json OUT.json]\n"
+    "           [--control REF.bvh] [--edit EDIT]... [--strength X] [--no-foot-lock] [--out OUT.bvh] [--json OUT.json]\n"
     "           Generates a motion (at least one of --out / --json). With --control, the phase of the reference\n"
     "           BVH (edited by each --edit) controls the generation and --frames defaults to its length; with\n"
     "           --edit alone, the edits apply to the phase of the motion generated from the same text and seed.\n"
     "           EDIT: part.K[.channel](*=|+=)value[@start:end[:blend]], K in A F (scale, *=) or S B (shift, +=);\n"
     "           parts: left_up right_up left_low right_low trunk, left_arm right_arm left_leg right_leg, arms legs all.\n"
+    "           --no-foot-lock: the motion exactly as decoded (default: contact feet pinned, root re-solved).\n"
     "  phase REF.bvh [--json]\n"
     "           Prints the phase parameters A F S B of each body part (means over frames; --json: every frame).\n"
     "  inspect [MODEL_DIR]\n"
@@ -76,6 +77,7 @@ struct Args {
   std::map<std::string, std::string> single;  // --flag value
   std::vector<std::string> edits;
   bool json_flag = false;  // phase --json
+  bool no_foot_lock = false;  // generate --no-foot-lock
 };
 
 // Flags that take a value, per command; "--json" takes a value for generate only.
@@ -85,7 +87,9 @@ bool takes_value(const std::string& cmd, const std::string& flag) {
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
   return flag == "--model";
 }
-bool known_switch(const std::string& cmd, const std::string& flag) { return cmd == "phase" && flag == "--json"; }
+bool known_switch(const std::string& cmd, const std::string& flag) {
+  return (cmd == "phase" && flag == "--json") || (cmd == "generate" && flag == "--no-foot-lock");
+}
 
 Args parse_args(int argc, char** argv) {
   Args a;
@@ -106,7 +110,7 @@ Args parse_args(int argc, char** argv) {
           a.single[s] = v;
         }
       } else if (known_switch(a.command, s)) {
-        a.json_flag = true;
+        (s == "--no-foot-lock" ? a.no_foot_lock : a.json_flag) = true;
       } else {
         usage_error("unknown option '" + s + "' for 'bpc " + a.command + "'");
       }
@@ -211,6 +215,7 @@ int cmd_generate(const Args& a) {
   if (auto v = get("--steps")) p.steps = static_cast<int>(parse_int("--steps", *v, 1, 100000));
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
+  p.foot_lock = !a.no_foot_lock;
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
   if (control) require_file(*control, "control BVH");
