@@ -6,6 +6,7 @@ set(BPC_CORE_TEST_SOURCES
   test_npz.cpp
   test_weights.cpp
   test_config.cpp
+  test_io.cpp
 )
 set(BPC_NN_TEST_SOURCES
   test_nn.cpp

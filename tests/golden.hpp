@@ -18,6 +18,17 @@ namespace bpc::test {
 /// Absolute path of a file under data/ (BPC_DATA_DIR is set by tests/CMakeLists.txt).
 inline std::string data_path(const std::string& rel) { return std::string(BPC_DATA_DIR) + "/" + rel; }
 
+/// The message of the bpc::Error that f throws, "" when it throws none.
+template <class F>
+std::string error_message(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 /// One golden case: data/golden/<name>.npz with w.* weights, in.* inputs and out.* float64 references.
 struct Golden {
   NpzFile z;
