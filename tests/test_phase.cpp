@@ -217,3 +217,44 @@ TEST(Phase, ParserMatchesPython) {
   EXPECT_THROW(parse_edit("right_arm.A.99999999999*=2"), Error);
   EXPECT_EQ(parse_edit("\tright_arm.S+=1\n").value, 1.0);
 }
+
+// Issue #12: a blend has an upper bound (it used to overflow `blend + 1` and `e - 1 + i` and write before the
+// buffer), a ramp longer than the clip gives the weights of the formula, and absurd values are refused.
+TEST(Phase, EditBlendIsBoundedAndRampsBeyondTheClipAreExact) {
+  for (int blend : {29, 30, 31, 45, 1000, kMaxEditBlend}) {
+    const std::vector<double> w = edit_weights(30, 10, 20, blend);
+    for (int t = 0; t < 30; ++t) {
+      const int d = t < 10 ? 10 - t : t >= 20 ? t - 19 : 0;  // distance outside [10, 20)
+      const double want = d == 0 ? 1.0 : d <= blend ? 1.0 - double(d) / (double(blend) + 1.0) : 0.0;
+      EXPECT_DOUBLE_EQ(w[t], want) << "blend " << blend << " frame " << t;
+    }
+  }
+  EXPECT_NE(error_of([] { edit_weights(30, 10, 20, std::numeric_limits<int>::max()); })
+                .find("edit blend must be at most 1000000 frames, got 2147483647"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse_edit("right_arm.A*=2@1:5:2147483647"); })
+                .find("edit 'right_arm.A*=2@1:5:2147483647': blend 2147483647 is more than 1000000 frames"),
+            std::string::npos);
+  EXPECT_EQ(parse_edit("right_arm.A*=2@1:5:1000000").blend, 1000000);
+}
+
+TEST(Phase, EditValuesAreBounded) {
+  PhaseGolden g;
+  const PhaseParams p = g.params();
+  auto err = [&](const std::vector<std::string>& e) { return error_of([&] { apply_edits(p, parse_edits(e), true); }); };
+  EXPECT_NE(err({"right_arm.A*=1e308"}).find("edit right_arm.A: the scale must be in [0, 1000], got 1e+308"),
+            std::string::npos);
+  EXPECT_NE(err({"legs.F*=1001"}).find("scale must be in [0, 1000]"), std::string::npos);
+  EXPECT_NE(err({"right_arm.S+=1e300"}).find("edit right_arm.S: the shift must be in [-1000, 1000]"), std::string::npos);
+  EXPECT_NE(err({"all.B+=-1e10"}).find("the shift must be in"), std::string::npos);
+  PhaseEdit neg;
+  neg.part = "arms";
+  neg.kind = 'A';
+  neg.value = -0.5;
+  EXPECT_NE(error_of([&] { apply_edits(p, {neg}, false); }).find("scale must be in [0, 1000], got -0.5"),
+            std::string::npos);
+  // each edit in range, the product not: 1000^14 overflows float
+  EXPECT_NE(err(std::vector<std::string>(14, "arms.A*=1000")).find("the edited parameters are not finite"),
+            std::string::npos);
+  EXPECT_EQ(err({"arms.A*=1000", "trunk.A*=0", "legs.S+=-1000", "all.B+=1000"}), "");
+}

@@ -13,14 +13,17 @@
 // Edit strings: 'right_arm.A*=1.5', 'legs.F*=0.5', 'right_arm.S+=0.125', optional '.k' channel and
 // '@start:end[:blend]' frame range: 'right_arm.A.0*=2@10:60:5'. A and F take '*=', S and B take '+='.
 //
-// Beyond phase.py (which accepts them), the C++ also refuses: non-finite values, negative blend, and
-// numbers too large for an int; every error is a bpc::Error naming the offending edit.
+// Beyond phase.py (which accepts them), the C++ also refuses: non-finite values, negative blend, a blend above
+// kMaxEditBlend frames, numbers too large for an int, scales (A, F) outside [0, kMaxEditScale], shifts (S, B)
+// beyond +-kMaxEditShift, and edits whose result is not finite; every error is a bpc::Error naming the edit.
 #pragma once
 
 #include <cctype>
 #include <cerrno>
+#include <algorithm>
 #include <climits>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <optional>
 #include <sstream>
@@ -33,6 +36,11 @@
 
 namespace bpc {
 namespace phase {
+
+/// Bounds of an edit: the ramp length (frames), the scale of A / F and the magnitude of an S / B shift.
+constexpr int kMaxEditBlend = 1000000;
+constexpr double kMaxEditScale = 1000.0;
+constexpr double kMaxEditShift = 1000.0;
 
 /// One edit of the phase parameters (the dict of phase.py's apply_edits / parse_edit).
 struct PhaseEdit {
@@ -64,19 +72,23 @@ struct PhaseEdit {
 /// Per-frame weight of an edit over a clip of n_frames: 1 inside [start, end), 0 outside, linear ramps of
 /// `blend` frames just outside each edge (weight 1 - i / (blend + 1) at distance i). Empty start / end mean
 /// 0 / n_frames. Throws bpc::Error "edit frame range [s, e) is outside the clip of T frames" unless
-/// 0 <= start < end <= n_frames, and for negative blend.
+/// 0 <= start < end <= n_frames, and for a blend outside [0, kMaxEditBlend].
 inline std::vector<double> edit_weights(int n_frames, std::optional<int> start = std::nullopt,
                                         std::optional<int> end = std::nullopt, int blend = 0) {
   const int s = start.value_or(0), e = end.value_or(n_frames);
   BPC_CHECK(0 <= s && s < e && e <= n_frames, "edit frame range [", s, ", ", e, ") is outside the clip of ", n_frames,
             " frames");
   BPC_CHECK(blend >= 0, "edit blend must be >= 0 frames, got ", blend);
+  BPC_CHECK(blend <= kMaxEditBlend, "edit blend must be at most ", kMaxEditBlend, " frames, got ", blend);
   std::vector<double> w(static_cast<size_t>(n_frames), 0.0);
   for (int t = s; t < e; ++t) w[t] = 1.0;
-  for (int i = 1; i <= blend; ++i) {
-    const double val = 1.0 - static_cast<double>(i) / (blend + 1);
-    if (s - i >= 0) w[s - i] = val;
-    if (e - 1 + i < n_frames) w[e - 1 + i] = val;
+  // A ramp frame lies inside the clip only for i < n_frames: the loop stops there, and i counts in int64 so
+  // that e - 1 + i cannot overflow.
+  const std::int64_t ramp = std::min<std::int64_t>(blend, n_frames);
+  for (std::int64_t i = 1; i <= ramp; ++i) {
+    const double val = 1.0 - static_cast<double>(i) / (static_cast<double>(blend) + 1.0);
+    if (s - i >= 0) w[static_cast<size_t>(s - i)] = val;
+    if (e - 1 + i < n_frames) w[static_cast<size_t>(e - 1 + i)] = val;
   }
   return w;
 }
@@ -90,6 +102,12 @@ inline void check_edit(const PhaseParams& p, const PhaseEdit& e, bool with_offse
   if (e.kind != 'A' && e.kind != 'F' && e.kind != 'S' && e.kind != 'B')
     fail("unknown phase parameter '", std::string(1, e.kind), "' (A, F, S or B)");
   BPC_CHECK(std::isfinite(e.value), "edit ", e.part, ".", e.kind, ": the value must be finite, got ", e.value);
+  if (e.kind == 'A' || e.kind == 'F')
+    BPC_CHECK(e.value >= 0 && e.value <= kMaxEditScale, "edit ", e.part, ".", e.kind, ": the scale must be in [0, ",
+              kMaxEditScale, "], got ", e.value);
+  else
+    BPC_CHECK(std::abs(e.value) <= kMaxEditShift, "edit ", e.part, ".", e.kind, ": the shift must be in [-",
+              kMaxEditShift, ", ", kMaxEditShift, "], got ", e.value);
   edit_weights(p.n_frames(), e.start, e.end, e.blend);  // range check
   if (e.channel && !(0 <= *e.channel && *e.channel < p.n_channels))
     fail("edit channel ", *e.channel, ": the model has ", p.n_channels, " phase channels per part");
@@ -99,8 +117,9 @@ inline void check_edit(const PhaseParams& p, const PhaseEdit& e, bool with_offse
 
 /// Applies `edits` in order to a copy of `params` and returns it (phase.py apply_edits). `with_offset`
 /// says whether the model's manifold carries B (a B edit on a model without it is an error). Every edit is
-/// validated before any is applied; errors: B without offsets, unknown kind, non-finite value, frame range
-/// outside the clip, channel out of range, unknown part (bpc::Error with the message of phase.py).
+/// validated before any is applied; errors: B without offsets, unknown kind, non-finite value, scale or shift
+/// out of bounds, frame range outside the clip, channel out of range, unknown part (bpc::Error with the message
+/// of phase.py), and a result that is not finite (several large scales in a row).
 /// Arithmetic in float64 on the float32 parameters.
 inline PhaseParams apply_edits(const PhaseParams& params, const std::vector<PhaseEdit>& edits, bool with_offset,
                                const BodyParts& parts = BodyParts::standard()) {
@@ -143,6 +162,8 @@ inline PhaseParams apply_edits(const PhaseParams& params, const std::vector<Phas
       }
     }
   }
+  BPC_CHECK(out.A.allFinite() && out.F.allFinite() && out.S.allFinite() && out.B.allFinite(),
+            "phase edits: the edited parameters are not finite (the scales or shifts are too large)");
   return out;
 }
 
@@ -261,6 +282,8 @@ inline PhaseEdit parse_edit(const std::string& text, const BodyParts& parts = Bo
     ed.end = to_int(en);
   }
   ed.blend = bl.empty() ? 0 : to_int(bl);
+  if (ed.blend > kMaxEditBlend)
+    fail("edit ", detail::quote(text), ": blend ", ed.blend, " is more than ", kMaxEditBlend, " frames");
   return ed;
 }
 
