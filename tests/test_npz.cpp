@@ -198,3 +198,38 @@ TEST(Npy, StandaloneErrors) {
   expect_error([&] { parse_npy(b.data(), 9, "x.npy"); }, {"x.npy", "truncated"});
   expect_error([&] { parse_npy(b.data(), b.size() - 1, "x.npy"); }, {"truncated data"});
 }
+
+// Issue #12: the shape product is checked as it is multiplied ((2^32, 2^32) used to wrap to 0 and pass as an
+// empty array), entries may not overlap (a small file listing one blob many times inflated it many times),
+// and an archive's entries inflate within a budget.
+TEST(Npz, ShapeProductOverflowIsRefused) {
+  for (const char* shape : {"(4294967296, 4294967296)", "(1099511627776, 2)", "(65536, 65536, 65536, 65536)"}) {
+    const Bytes b = npy_bytes("<f4", false, shape, 0);
+    expect_error([&] { parse_npy(b.data(), b.size(), "big.npy"); }, {"big.npy", "is too large"});
+  }
+  const Bytes zero = npy_bytes("<f4", false, "(0, 1099511627776)", 0);  // empty, and no overflow
+  EXPECT_EQ(parse_npy(zero.data(), zero.size(), "zero.npy").numel(), 0);
+}
+
+TEST(Npz, OverlappingEntriesAreRefused) {
+  const Bytes x = npy_f32({1, 2, 3}, "(3,)");
+  ZipLayout lay;
+  Bytes b = make_zip({{"a.npy", x}, {"b.npy", x}}, &lay);
+  ASSERT_NO_THROW(parse(b));
+  set32(b, lay.cd[1] + 42, static_cast<std::uint32_t>(lay.local[0]));  // b.npy's record points at a.npy's data
+  expect_error([&] { parse(b, "bomb.npz"); }, {"bomb.npz", "entry 'b.npy'", "overlaps another entry"});
+}
+
+TEST(Npz, InflationBudget) {
+  std::vector<float> v(1000, 0.0f);  // 4 KB that deflate to a few bytes
+  const Bytes b = make_zip({{"a.npy", npy_f32(v, "(1000,)"), true}, {"b.npy", npy_f32(v, "(1000,)"), true}});
+  EXPECT_NO_THROW(NpzFile::from_buffer(b.data(), b.size(), "ok.npz", 10000));
+  expect_error([&] { NpzFile::from_buffer(b.data(), b.size(), "z.npz", 6000); },
+               {"z.npz", "entry 'b.npy'", "inflates to more than 6000 bytes"});
+}
+
+TEST(Npz, NonFiniteValuesAreVisible) {
+  const auto z = parse(make_zip({{"a.npy", npy_f32({1, NAN, 3}, "(3,)")}, {"b.npy", npy_f32({1, 2}, "(2,)")}}));
+  EXPECT_FALSE(z.at("a").all_finite());
+  EXPECT_TRUE(z.at("b").all_finite());
+}

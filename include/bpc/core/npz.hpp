@@ -6,18 +6,23 @@
 // Fortran order, big-endian data, object / structured / other dtypes, truncated data, bad magic or zip
 // signatures, entries extending past the file, shape/size mismatches, encrypted entries, zip64 archives
 // (never needed for weights under 4 GiB). The parser never reads outside the buffer it was given.
+// Memory bounds: a shape of at most 2^40 elements (checked multiplication); zip entries that overlap are
+// refused (one compressed blob listed many times would inflate many times), an entry inflates to at most
+// 1032 times its compressed size (deflate's maximum) and a whole archive to at most kMaxNpzInflatedBytes.
 #pragma once
 
 #include <zlib.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <fstream>
+#include <iterator>
 #include <map>
 #include <string>
 #include <vector>
 
 #include "bpc/core/error.hpp"
+#include "bpc/core/io.hpp"
 #include "bpc/core/tensor.hpp"
 
 #if defined(__BYTE_ORDER__) && (__BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__)
@@ -25,6 +30,10 @@
 #endif
 
 namespace bpc {
+
+/// Largest array (elements) and largest total of inflated entry bytes per archive the reader accepts.
+constexpr std::int64_t kMaxNpyElements = std::int64_t(1) << 40;
+constexpr std::uint64_t kMaxNpzInflatedBytes = std::uint64_t(4) << 30;
 
 /// Element type of an .npy array.
 enum class DType { F32, F64, I64, I32 };
@@ -64,6 +73,17 @@ struct NpyArray {
       }
     }
     return out;
+  }
+  /// False when a floating-point array holds a NaN or an infinity (integer arrays are always finite).
+  bool all_finite() const {
+    if (dtype == DType::F32) {
+      for (const float v : values<float>())
+        if (!std::isfinite(v)) return false;
+    } else if (dtype == DType::F64) {
+      for (const double v : values<double>())
+        if (!std::isfinite(v)) return false;
+    }
+    return true;
   }
   /// The array as a float32 tensor (converting from f8 / integers).
   Tensor tensor() const { return Tensor{shape, values<float>()}; }
@@ -193,10 +213,8 @@ inline NpyArray parse_npy(const unsigned char* data, size_t size, const std::str
   BPC_CHECK(!p.fortran_order(), where, ": Fortran-order arrays are not supported (save with C order)");
   a.shape = p.shape();
   std::int64_t n = 1;
-  for (auto d : a.shape) {
-    n *= d;
-    BPC_CHECK(n <= (std::int64_t(1) << 40), where, ": shape ", shape_str(a.shape), " is too large");
-  }
+  for (auto d : a.shape)
+    BPC_CHECK(checked_mul(n, d, kMaxNpyElements, n), where, ": shape ", shape_str(a.shape), " is too large (more than 2^40 elements)");
   const size_t nbytes = static_cast<size_t>(n) * dtype_size(a.dtype);
   const size_t avail = size - header_off - header_len;
   BPC_CHECK(avail >= nbytes, where, ": truncated data: shape ", shape_str(a.shape), " ", descr, " needs ", nbytes,
@@ -213,18 +231,17 @@ class NpzFile {
  public:
   /// Reads and fully validates the archive at `path`.
   static NpzFile load(const std::string& path) {
-    std::ifstream f(path, std::ios::binary);
-    BPC_CHECK(f.good(), "npz '", path, "': cannot open file");
-    std::vector<unsigned char> buf((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-    BPC_CHECK(!f.bad(), "npz '", path, "': read error");
+    const std::string buf = read_regular_file(path, kMaxNpzFileBytes, "npz '" + path + "'");
     return from_buffer(buf.data(), buf.size(), path);
   }
 
-  /// Parses an archive held in memory; `label` stands for the file name in error messages.
-  static NpzFile from_buffer(const void* data, size_t size, const std::string& label) {
+  /// Parses an archive held in memory; `label` stands for the file name in error messages. The entries may
+  /// inflate to at most `max_inflated` bytes in all.
+  static NpzFile from_buffer(const void* data, size_t size, const std::string& label,
+                             std::uint64_t max_inflated = kMaxNpzInflatedBytes) {
     NpzFile z;
     z.label_ = label;
-    z.parse(static_cast<const unsigned char*>(data), size);
+    z.parse(static_cast<const unsigned char*>(data), size, max_inflated);
     return z;
   }
 
@@ -267,7 +284,7 @@ class NpzFile {
   std::string label_;
   std::map<std::string, NpyArray> arrays_;
 
-  void parse(const unsigned char* d, size_t n) {
+  void parse(const unsigned char* d, size_t n, std::uint64_t max_inflated) {
     using detail::rd16;
     using detail::rd32;
     const std::string where = "npz '" + label_ + "'";
@@ -288,6 +305,8 @@ class NpzFile {
               " overlaps the end record at ", eocd, ")");
     size_t p = cd_off;
     const size_t cd_end = size_t(cd_off) + cd_size;
+    std::map<size_t, size_t> spans;  // [local header, end of data) of every entry so far, by start
+    std::uint64_t inflated = 0;
     for (unsigned e = 0; e < n_entries; ++e) {
       BPC_CHECK(p + 46 <= cd_end, where, ": bad zip file (central directory truncated at entry ", e, ")");
       BPC_CHECK(rd32(d + p) == 0x02014b50u, where, ": bad zip file (bad central directory signature at entry ", e, ")");
@@ -310,6 +329,17 @@ class NpzFile {
       BPC_CHECK(data_off <= cd_off, ew, ": bad zip header (local header runs past the data area)");
       BPC_CHECK(csize <= cd_off - data_off, ew, ": entry larger than the file (", csize, " bytes at offset ", data_off,
                 ", only ", cd_off - data_off, " bytes before the central directory; file is ", n, " bytes)");
+      {
+        const size_t end = data_off + csize;
+        const auto next = spans.lower_bound(local);
+        const bool overlaps = (next != spans.end() && next->first < end) ||
+                              (next != spans.begin() && std::prev(next)->second > local);
+        BPC_CHECK(!overlaps, ew, ": bad zip file (entry data at ", local, "..", end, " overlaps another entry)");
+        spans.emplace(local, end);
+      }
+      inflated += usize;
+      BPC_CHECK(inflated <= max_inflated, ew, ": the archive inflates to more than ", max_inflated,
+                " bytes (the limit)");
       std::vector<unsigned char> plain;
       if (method == 0) {
         BPC_CHECK(csize == usize, ew, ": stored entry with compressed size ", csize, " != size ", usize);
@@ -345,10 +375,8 @@ class NpzFile {
 
 /// Reads a standalone .npy file.
 inline NpyArray load_npy(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  BPC_CHECK(f.good(), "npy '", path, "': cannot open file");
-  std::vector<unsigned char> buf((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  return parse_npy(buf.data(), buf.size(), "npy '" + path + "'");
+  const std::string buf = read_regular_file(path, kMaxNpzFileBytes, "npy '" + path + "'");
+  return parse_npy(reinterpret_cast<const unsigned char*>(buf.data()), buf.size(), "npy '" + path + "'");
 }
 
 }  // namespace bpc
