@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "bpc/core/config.hpp"
+#include "golden.hpp"
 
 using namespace bpc;
 
@@ -31,4 +32,19 @@ TEST(Config, TypedAccessAndErrors) {
   EXPECT_THROW(c.at_int("eps"), Error);
   EXPECT_THROW(Config::parse("{bad json", "x.json"), Error);
   EXPECT_THROW(Config::load("/nonexistent.json"), Error);
+}
+
+// Issue #12: integers are range-checked as int64 before they become an int (2^40 + 1 used to load as 1).
+TEST(Config, IntegerRanges) {
+  const Config c = Config::parse(R"({"v": 1099511627777, "s": 1000, "neg": -3, "huge": 18446744073709551615,
+                                    "list": [1, 18446744073709551615]})", "model.json");
+  auto err = [](auto&& f) { return test::error_message(f); };
+  EXPECT_EQ(c.at_int("v"), 1099511627777LL);
+  EXPECT_NE(err([&] { c.at_int_in("v", 1, 100); }).find("config 'model.json': v: 1099511627777 is outside [1, 100]"),
+            std::string::npos);
+  EXPECT_EQ(c.at_int_in("s", 1, 100000), 1000);
+  EXPECT_EQ(c.int_in_or("missing", 7, 1, 10), 7);
+  EXPECT_NE(err([&] { c.int_in_or("neg", 7, 0, 10); }).find("neg: -3 is outside [0, 10]"), std::string::npos);
+  EXPECT_NE(err([&] { c.at_int("huge"); }).find("huge: integer 18446744073709551615 is too large"), std::string::npos);
+  EXPECT_NE(err([&] { c.at_ints("list"); }).find("expected an array of integers"), std::string::npos);
 }

@@ -3,11 +3,13 @@
 
 #include <nlohmann/json.hpp>
 
-#include <fstream>
+#include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include "bpc/core/error.hpp"
+#include "bpc/core/io.hpp"
 
 namespace bpc {
 
@@ -20,15 +22,9 @@ class Config {
   Config(nlohmann::json j, std::string where, std::string path = "")
       : j_(std::move(j)), where_(std::move(where)), path_(std::move(path)) {}
 
-  /// Parses the JSON file at `path`.
+  /// Parses the JSON file at `path` (a regular file of at most kMaxJsonFileBytes).
   static Config load(const std::string& path) {
-    std::ifstream f(path);
-    BPC_CHECK(f.good(), "config '", path, "': cannot open file");
-    try {
-      return Config(nlohmann::json::parse(f), path);
-    } catch (const nlohmann::json::exception& e) {
-      fail("config '", path, "': invalid JSON: ", e.what());
-    }
+    return parse(read_regular_file(path, kMaxJsonFileBytes, "config '" + path + "'"), path);
   }
   /// Parses JSON text; `label` names it in messages.
   static Config parse(const std::string& text, const std::string& label = "<string>") {
@@ -47,11 +43,23 @@ class Config {
     BPC_CHECK(v.is_object(), where(key), ": expected an object, got ", v.type_name());
     return Config(v, where_, full(key));
   }
-  /// Integer value of `key`.
+  /// Integer value of `key` (an unsigned value above 2^63 - 1 is an error, not a wrapped number).
   std::int64_t at_int(const std::string& key) const {
     const auto& v = get(key);
     BPC_CHECK(v.is_number_integer(), where(key), ": expected an integer, got ", v.dump());
+    BPC_CHECK(!v.is_number_unsigned() || v.get<std::uint64_t>() <= std::uint64_t(std::numeric_limits<std::int64_t>::max()), where(key),
+              ": integer ", v.dump(), " is too large");
     return v.get<std::int64_t>();
+  }
+  /// Integer value of `key` in [lo, hi], as an int (no truncating cast of a file's number).
+  int at_int_in(const std::string& key, int lo, int hi) const {
+    const std::int64_t v = at_int(key);
+    BPC_CHECK(v >= lo && v <= hi, where(key), ": ", v, " is outside [", lo, ", ", hi, "]");
+    return static_cast<int>(v);
+  }
+  /// at_int_in, or `fallback` when the key is absent.
+  int int_in_or(const std::string& key, int fallback, int lo, int hi) const {
+    return has(key) ? at_int_in(key, lo, hi) : fallback;
   }
   /// Number (integer or float) value of `key`.
   double at_float(const std::string& key) const {
@@ -77,7 +85,8 @@ class Config {
     BPC_CHECK(v.is_array(), where(key), ": expected an array of integers, got ", v.dump());
     std::vector<std::int64_t> out;
     for (const auto& e : v) {
-      BPC_CHECK(e.is_number_integer(), where(key), ": expected an array of integers, got ", v.dump());
+      BPC_CHECK(e.is_number_integer() && !(e.is_number_unsigned() && e.get<std::uint64_t>() >> 63), where(key),
+                ": expected an array of integers, got ", v.dump());
       out.push_back(e.get<std::int64_t>());
     }
     return out;

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "bpc/core/error.hpp"
+#include "bpc/core/io.hpp"
 #include "bpc/phase/parts.hpp"
 
 namespace bpc {
@@ -126,11 +127,7 @@ class Skeleton {
   /// Reads skeleton.json. Throws bpc::Error naming the file for a missing file, bad JSON, a missing key
   /// ("missing key 'joints'"), a wrongly typed value or inconsistent contents.
   static Skeleton load(const std::string& file) {
-    std::ifstream f(file);
-    BPC_CHECK(f.good(), "skeleton '", file, "': cannot open file");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    return parse(ss.str(), file);
+    return parse(read_regular_file(file, kMaxJsonFileBytes, "skeleton '" + file + "'"), file);
   }
 
   /// Parses skeleton.json text; `label` names it in messages.
