@@ -5,6 +5,7 @@
 // features 2e-5 (6-decimal text, float32 features, re-integrated root).
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -329,7 +330,7 @@ TEST(Skeleton, BadBvhInputsNameFileAndLine) {
     v[f0 - 2] = "Frames: 1";
     expect_msg(parse_err(join_lines(v)), "bad.bvh: only 1 frames", "");
   }
-  expect_msg(error_of([] { read_bvh("/nonexistent/x.bvh"); }), "BVH file not found: /nonexistent/x.bvh", "");
+  expect_msg(error_of([] { read_bvh("/nonexistent/x.bvh"); }), "BVH file: cannot open file '/nonexistent/x.bvh': not found", "");
 }
 
 TEST(Skeleton, JsonOutput) {
@@ -355,4 +356,66 @@ TEST(Skeleton, JsonOutput) {
   Motion bad = m;
   bad.positions.pop_back();
   EXPECT_THROW(motion_to_json(bad, s), Error);
+}
+
+// ---- issue #12: memory and time bounds of the BVH reader ------------------------------------------------
+// The header's frame count is a claim: nothing is reserved from it (Frames: 100000000 used to reserve ~100 GB).
+TEST(Skeleton, BvhFrameCountIsBoundedAndNotTrusted) {
+  const std::vector<std::string> L = split_lines(synthetic_text());
+  const int f0 = first_frame_line(L);
+  std::vector<std::string> v = L;
+  v[f0 - 2] = "Frames: 100000000";
+  const std::string msg = error_of([&] { parse_bvh(join_lines(v), "huge.bvh"); });
+  EXPECT_NE(msg.find("huge.bvh:" + std::to_string(f0 - 1) + ": more than 100000 frames"), std::string::npos) << msg;
+  v[f0 - 2] = "Frames: 100000";  // allowed, but the file holds fewer lines: refused without a 100000-frame reserve
+  EXPECT_NE(error_of([&] { parse_bvh(join_lines(v), "short.bvh"); }).find("header says 100000 frames but only"),
+            std::string::npos);
+}
+
+// A 1 fps file resamples 20x at 20 fps: the resampled length has the same budget (272 KB used to become 1 GB).
+TEST(Skeleton, BvhResampledLengthIsBounded) {
+  const Skeleton& s = skeleton();
+  std::vector<std::string> L = split_lines(synthetic_text());
+  const int f0 = first_frame_line(L);
+  const std::string frame = L[f0];
+  std::vector<std::string> v(L.begin(), L.begin() + f0);
+  v[f0 - 2] = "Frames: 6000";  // 5999 s at 1 fps -> 119,981 frames at 20 fps
+  v[f0 - 1] = "Frame Time: 1";
+  for (int t = 0; t < 6000; ++t) v.push_back(frame);
+  const std::string msg = error_of([&] { bvh_to_motion(parse_bvh(join_lines(v), "slow.bvh"), s); });
+  EXPECT_NE(msg.find("slow.bvh: 6000 frames at 1 fps resample to 119981 frames at 20 fps, more than the limit of 100000"),
+            std::string::npos)
+      << msg;
+}
+
+// The duplicate-joint check is linear (100,000 nested joints used to take minutes).
+TEST(Skeleton, ManyNestedJointsParseInLinearTime) {
+  const int n = 50000;
+  std::string t = "HIERARCHY\nROOT j0\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n";
+  for (int i = 1; i < n; ++i) t += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\n";
+  t += "End Site\n{\nOFFSET 0 1 0\n}\n";
+  for (int i = 0; i < n; ++i) t += "}\n";
+  t += "MOTION\nFrames: 1\nFrame Time: 0.05\n0 0 0\n";
+  const auto t0 = std::chrono::steady_clock::now();
+  const Bvh b = parse_bvh(t, "deep.bvh");
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(b.joints.size(), static_cast<size_t>(n));
+  EXPECT_LT(s, 5.0) << "parse of " << n << " nested joints took " << s << " s";  // quadratic: about a minute
+  const std::string dup = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nJOINT b\n{\nOFFSET 0 0 0\n}\nJOINT a\n{\nOFFSET 0 0 0\n}\n}\n"
+                          "MOTION\nFrames: 1\nFrame Time: 0.05\n\n";
+  EXPECT_NE(error_of([&] { parse_bvh(dup, "dup.bvh"); }).find("dup.bvh:9: duplicate joint name: 'JOINT a'"),
+            std::string::npos);
+}
+
+// Finite but absurd values (1e300) used to pass and become non-finite features later.
+TEST(Skeleton, AbsurdBvhValuesAreRefused) {
+  const std::vector<std::string> L = split_lines(synthetic_text());
+  const int f0 = first_frame_line(L);
+  std::vector<std::string> v = L;
+  v[f0 + 1] = "1e300" + L[f0 + 1].substr(L[f0 + 1].find(' '));
+  EXPECT_NE(error_of([&] { parse_bvh(join_lines(v), "big.bvh"); })
+                .find("big.bvh:" + std::to_string(f0 + 2) + ": absurd value '1e300' in motion data (|v| > 1e6)"),
+            std::string::npos);
+  const std::string off = "HIERARCHY\nROOT a\n{\nOFFSET 0 -2e7 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.05\n\n";
+  EXPECT_NE(error_of([&] { parse_bvh(off, "off.bvh"); }).find("off.bvh:4: absurd OFFSET value '-2e7'"), std::string::npos);
 }

@@ -6,7 +6,9 @@
 // vectors); position channels replace the OFFSET component. Every error is a bpc::Error "file:line: what: 'text'"
 // (or "file: what" when no line applies): unexpected tokens, unbalanced braces, bad CHANNELS, a wrong number of
 // values on a frame line, non-numeric tokens, NaN / inf, zero frames, a frame count that disagrees with the
-// lines, a frame time outside [0.001, 1] s (1 to 1000 fps).
+// lines, a frame time outside [0.001, 1] s (1 to 1000 fps), an absurd value (|v| > kMaxBvhValue), more than
+// kMaxBvhFrames frames. Memory is bounded by what the file holds: nothing is reserved from the header's frame
+// count, and the resampled motion may not exceed kMaxBvhFrames frames either (a 1 fps file grows 20x).
 //
 // Conversion (bvh_to_motion): the Bandai hierarchy joint_Root > Hips > ... with the 21 joint names of
 // skeleton.json (matched by name; child order may differ). joint_Root (if present) is folded into Hips; local
@@ -31,15 +33,25 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <unordered_set>
 #include <vector>
 
 #include "bpc/core/error.hpp"
+#include "bpc/core/io.hpp"
 #include "bpc/skeleton/features.hpp"
 #include "bpc/skeleton/rotation.hpp"
 #include "bpc/skeleton/skeleton.hpp"
 
 namespace bpc {
 namespace skel {
+
+/// Most frames a BVH file may declare, and most frames its motion may have after resampling to the skeleton's
+/// fps (100,000 frames: 83 minutes at 20 fps).
+constexpr int kMaxBvhFrames = 100000;
+/// Largest magnitude of an OFFSET or motion value (centimetres or degrees); anything larger is not a motion.
+constexpr double kMaxBvhValue = 1e6;
+/// Most values per frame line (joints x channels).
+constexpr int kMaxBvhChannels = 1 << 16;
 
 /// One joint of a BVH hierarchy.
 struct BvhJoint {
@@ -144,6 +156,7 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
   if (i >= n || detail::trim(lines[i]) != "HIERARCHY") err("expected HIERARCHY", i < n ? i : -1);
   ++i;
   std::vector<int> stack;  // joint index, or -2 for an End Site block
+  std::unordered_set<std::string> names;  // joint names so far (duplicate check in O(1))
   int pending = -1;
   bool pending_end = false, root_closed = false, saw_motion = false;
   for (; i < n; ++i) {
@@ -156,7 +169,7 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
       if (key == "JOINT" && (b.joints.empty() || stack.empty() || root_closed)) err("JOINT outside the ROOT", i);
       if (pending >= 0 || pending_end) err("expected '{'", i);
       if (!stack.empty() && stack.back() == -2) err("JOINT inside an End Site", i);
-      if (b.find(tok[1]) >= 0) err("duplicate joint name", i);
+      if (!names.insert(tok[1]).second) err("duplicate joint name", i);
       BvhJoint j;
       j.name = tok[1];
       j.parent = stack.empty() ? -1 : stack.back();
@@ -188,6 +201,7 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
       for (int a = 0; a < 3; ++a) {
         if (!detail::parse_double(tok[1 + a], o[a])) err("bad number '" + tok[1 + a] + "' in OFFSET", i);
         if (!std::isfinite(o[a])) err("non-finite OFFSET", i);
+        if (std::abs(o[a]) > kMaxBvhValue) err("absurd OFFSET value '" + tok[1 + a] + "' (|v| > 1e6)", i);
       }
       if (stack.back() >= 0) b.joints[stack.back()].offset = o;
     } else if (key == "CHANNELS") {
@@ -217,6 +231,7 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
   for (auto& j : b.joints) {
     j.channel_start = b.n_channels;
     b.n_channels += static_cast<int>(j.channels.size());
+    if (b.n_channels > kMaxBvhChannels) err("more than " + std::to_string(kMaxBvhChannels) + " channels", j.line - 1);
   }
   auto header = [&](const std::string& prefix) -> std::string {
     while (i < n && detail::trim(lines[i]).empty()) ++i;
@@ -228,8 +243,9 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
   {
     const std::string v = header("Frames:");
     double f = -1;
-    if (!detail::parse_double(v, f) || f != std::floor(f) || f < 0 || f > 1e8) err("bad frame count", i);
+    if (!detail::parse_double(v, f) || f != std::floor(f) || f < 0) err("bad frame count", i);
     if (f == 0) err("the file has zero frames", i);
+    if (f > kMaxBvhFrames) err("more than " + std::to_string(kMaxBvhFrames) + " frames", i);
     b.n_frames = static_cast<int>(f);
     ++i;
   }
@@ -241,7 +257,8 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
     b.frame_time = ft;
     ++i;
   }
-  b.motion.reserve(static_cast<size_t>(b.n_frames) * b.n_channels);
+  // Reserve only what the remaining lines can hold: the header's count is a claim, not a size to allocate.
+  b.motion.reserve(static_cast<size_t>(std::min(b.n_frames, n - i)) * static_cast<size_t>(b.n_channels));
   for (; i < n; ++i) {
     const std::vector<std::string> tok = detail::split_ws(lines[i]);
     if (tok.empty()) continue;
@@ -253,6 +270,7 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
       double v;
       if (!detail::parse_double(t, v)) err("bad number '" + t + "' in motion data", i);
       if (!std::isfinite(v)) err("non-finite value '" + t + "' in motion data", i);
+      if (std::abs(v) > kMaxBvhValue) err("absurd value '" + t + "' in motion data (|v| > 1e6)", i);
       b.motion.push_back(v);
     }
     b.frame_lines.push_back(i + 1);
@@ -264,13 +282,10 @@ inline Bvh parse_bvh(const std::string& text, const std::string& path) {
   return b;
 }
 
-/// Reads a BVH file (parse_bvh). Throws bpc::Error "BVH file not found: path" when it cannot be opened.
+/// Reads a BVH file (parse_bvh): a regular file of at most kMaxBvhFileBytes. Throws bpc::Error
+/// "BVH file: cannot open file 'path': not found" when it cannot be opened.
 inline Bvh read_bvh(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  BPC_CHECK(f.good(), "BVH file not found: ", path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return parse_bvh(ss.str(), path);
+  return parse_bvh(read_regular_file(path, kMaxBvhFileBytes, "BVH file"), path);
 }
 
 /// The BVH's motion on the feature skeleton at the skeleton's fps (features.load_bvh_motion; see the file
@@ -349,7 +364,10 @@ inline Motion bvh_to_motion(const Bvh& b, const Skeleton& s) {
   // resample to the skeleton fps (features.resample)
   const double src = b.fps(), dst = s.fps;
   const double dur = (T - 1) / src;
-  const int n = static_cast<int>(std::floor(dur * dst + 1e-6)) + 1;
+  const double n_resampled = std::floor(dur * dst + 1e-6) + 1;
+  BPC_CHECK(n_resampled <= kMaxBvhFrames, b.path, ": ", T, " frames at ", src, " fps resample to ", n_resampled,
+            " frames at ", dst, " fps, more than the limit of ", kMaxBvhFrames);
+  const int n = static_cast<int>(n_resampled);
   Motion m(n, J, dst);
   m.offsets = offs;
   std::vector<glm::dvec3> root(n);
@@ -451,14 +469,10 @@ inline std::string motion_to_bvh(const Motion& m, const Skeleton& s, const BvhWr
   return out;
 }
 
-/// Writes motion_to_bvh(m, s, opt) to `path`; throws bpc::Error when the file cannot be written.
+/// Writes motion_to_bvh(m, s, opt) to `path` atomically (write_file_atomic); throws bpc::Error when the file
+/// cannot be written.
 inline void write_bvh(const std::string& path, const Motion& m, const Skeleton& s, const BvhWriteOptions& opt = {}) {
-  const std::string text = motion_to_bvh(m, s, opt);
-  std::ofstream f(path, std::ios::binary);
-  BPC_CHECK(f.good(), "cannot write BVH file ", path);
-  f << text;
-  f.close();
-  BPC_CHECK(!f.fail(), "error writing BVH file ", path);
+  write_file_atomic(path, motion_to_bvh(m, s, opt), "BVH output");
 }
 
 }  // namespace skel
