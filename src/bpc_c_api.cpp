@@ -9,13 +9,15 @@
 #include <string>
 #include <vector>
 
+#include "bpc/core/io.hpp"
 #include "bpc/pipeline.hpp"
 
 struct bpc_model {
   bpc::Model model;
 };
+// A context holds the model through bpc::Context's shared copy (never a pointer to the bpc_model), so it stays
+// valid when the caller frees the model first.
 struct bpc_context {
-  const bpc_model* owner;
   bpc::Context ctx;
   bpc::GenerateParams params;  // reused: its Mats keep their storage between calls
 };
@@ -50,13 +52,24 @@ bpc_status guarded(bpc_status on_error, F&& f) {
     if (!(ptr)) return set_error(BPC_ERR_INVALID_ARGUMENT, std::string(fn) + ": " name " is NULL"); \
   } while (0)
 
-bpc::SamplerKind to_kind(bpc_sampler s) {
+// The int a caller stored in an enum-typed field or argument. C lets any int in; C++ may not load a value outside
+// the enumerators' range as the enum type (UB), so the bytes are read as an int and range-checked as one.
+template <class E>
+int enum_int(const E& e) {
+  static_assert(sizeof(E) == sizeof(int), "C enums are int-sized");
+  int v;
+  std::memcpy(&v, &e, sizeof v);
+  return v;
+}
+
+bpc::SamplerKind to_kind(int s) {
   switch (s) {
     case BPC_SAMPLER_LCM: return bpc::SamplerKind::LCM;
     case BPC_SAMPLER_DDIM: return bpc::SamplerKind::DDIM;
     case BPC_SAMPLER_FLOW: return bpc::SamplerKind::Flow;
+    default: break;
   }
-  bpc::fail("unknown sampler ", static_cast<int>(s), " (BPC_SAMPLER_LCM, BPC_SAMPLER_DDIM or BPC_SAMPLER_FLOW)");
+  bpc::fail("unknown sampler ", s, " (BPC_SAMPLER_LCM, BPC_SAMPLER_DDIM or BPC_SAMPLER_FLOW)");
 }
 
 // A caller's phase struct -> PhaseParams (copies), with checks.
@@ -116,18 +129,26 @@ std::vector<bpc::phase::PhaseEdit> edits_from_c(const bpc::Model& m, const char*
   return out;
 }
 
-size_t output_size(const bpc_context* ctx, bpc_output which) {
+size_t output_size(const bpc_context* ctx, int which) {
   if (!ctx || !ctx->ctx.has_last()) return 0;
   const auto& m = ctx->ctx.last();
   const size_t T = static_cast<size_t>(m.n_frames());
-  const size_t J = static_cast<size_t>(ctx->owner->model.n_joints()), D = static_cast<size_t>(ctx->owner->model.n_features());
+  const size_t J = static_cast<size_t>(ctx->ctx.model().n_joints()), D = static_cast<size_t>(ctx->ctx.model().n_features());
   switch (which) {
     case BPC_OUTPUT_FEATURES:
     case BPC_OUTPUT_FEATURES_NORM: return T * D;
     case BPC_OUTPUT_JOINTS: return T * J * 3;
     case BPC_OUTPUT_ROTATIONS: return T * J * 4;
+    default: return 0;
   }
-  return 0;
+}
+
+// A caller's string as text: valid UTF-8 (a NUL cannot occur inside a C string; the C++ check covers
+// std::string callers).
+std::string text_from_c(const char* s, const char* fn) {
+  std::string t(s);
+  bpc::check_text(t, std::string(fn) + ": text");
+  return t;
 }
 
 }  // namespace
@@ -137,8 +158,8 @@ extern "C" {
 const char* bpc_version(void) { return bpc::version(); }
 const char* bpc_last_error(void) { return g_error.c_str(); }
 
-const char* bpc_status_name(bpc_status s) {
-  switch (s) {
+const char* bpc_status_name(bpc_status status) {
+  switch (enum_int(status)) {
     case BPC_OK: return "BPC_OK";
     case BPC_ERR_INVALID_ARGUMENT: return "BPC_ERR_INVALID_ARGUMENT";
     case BPC_ERR_MODEL: return "BPC_ERR_MODEL";
@@ -148,8 +169,8 @@ const char* bpc_status_name(bpc_status s) {
     case BPC_ERR_NO_MOTION: return "BPC_ERR_NO_MOTION";
     case BPC_ERR_OUT_OF_MEMORY: return "BPC_ERR_OUT_OF_MEMORY";
     case BPC_ERR_INTERNAL: return "BPC_ERR_INTERNAL";
+    default: return "BPC_ERR_UNKNOWN";
   }
-  return "BPC_ERR_UNKNOWN";
 }
 
 bpc_status bpc_model_load(const char* dir, bpc_model** out) {
@@ -202,7 +223,7 @@ bpc_status bpc_context_create(const bpc_model* model, bpc_context** out) {
   *out = nullptr;
   BPC_REQUIRE(model, "bpc_context_create", "model");
   return guarded(BPC_ERR_INTERNAL, [&] {
-    *out = new bpc_context{model, bpc::Context(model->model), bpc::GenerateParams{}};
+    *out = new bpc_context{bpc::Context(model->model), bpc::GenerateParams{}};
     return BPC_OK;
   });
 }
@@ -258,12 +279,12 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
   BPC_REQUIRE(ctx, "bpc_generate", "ctx");
   BPC_REQUIRE(params, "bpc_generate", "params");
   return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
-    const bpc::Model& m = ctx->owner->model;
+    const bpc::Model& m = ctx->ctx.model();
     const bpc_generate_params& c = *params;
-    bpc::GenerateParams& p = ctx->params;
+    bpc::GenerateParams& p = ctx->params;  // scratch: every field is set below, before use
     if (!c.text_embedding && !c.text)
       return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: neither text nor text_embedding given (both NULL)");
-    p.sampler = to_kind(c.sampler);
+    p.sampler = to_kind(enum_int(c.sampler));
     if (!m.has_sampler(p.sampler))
       return set_error(BPC_ERR_UNSUPPORTED, std::string("bpc_generate: the model has no ") +
                                                 bpc::sampler_kind_name(p.sampler) + " sampler");
@@ -285,7 +306,7 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.text.clear();
     } else {
       p.embedding.resize(0, 0);
-      p.text = c.text;
+      p.text = text_from_c(c.text, "bpc_generate");
     }
     if (c.initial_noise) {
       const int n = m.n_latent() * m.latent_dim();
@@ -304,8 +325,16 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
                                                   bpc::sampler_kind_name(p.sampler) + " sampler");
     }
     if (c.control_manifold) {
-      if (c.control_frames < 1 || c.control_width < 1)
-        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: control_frames and control_width must be positive");
+      // Sizes checked before the buffer is resized: an absurd size must not reach the allocator.
+      if (c.control_frames != c.n_frames)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: control phase has " +
+                                                       std::to_string(c.control_frames) + " frames, generating " +
+                                                       std::to_string(c.n_frames));
+      if (c.control_width != m.manifold_width())
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: control phase has " +
+                                                       std::to_string(c.control_width) +
+                                                       " columns, the model's phase manifold has " +
+                                                       std::to_string(m.manifold_width()));
       p.control.resize(c.control_frames, c.control_width);
       std::memcpy(p.control.data(), c.control_manifold, sizeof(float) * static_cast<size_t>(p.control.size()));
     } else if (c.control_phase) {
@@ -326,7 +355,7 @@ bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capa
   BPC_REQUIRE(text, "bpc_embed", "text");
   BPC_REQUIRE(out, "bpc_embed", "out");
   return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
-    const bpc::Mat e = ctx->ctx.embed(text);
+    const bpc::Mat e = ctx->ctx.embed(text_from_c(text, "bpc_embed"));
     if (capacity < static_cast<size_t>(e.size()))
       return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_embed: the embedding needs " + std::to_string(e.size()) +
                                                      " floats, capacity is " + std::to_string(capacity));
@@ -337,7 +366,7 @@ bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capa
 
 int bpc_motion_frames(const bpc_context* ctx) { return ctx && ctx->ctx.has_last() ? ctx->ctx.last().n_frames() : 0; }
 
-size_t bpc_output_size(const bpc_context* ctx, bpc_output which) { return output_size(ctx, which); }
+size_t bpc_output_size(const bpc_context* ctx, bpc_output which) { return output_size(ctx, enum_int(which)); }
 
 bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity) {
   BPC_REQUIRE(ctx, "bpc_get_output", "ctx");
@@ -345,14 +374,15 @@ bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, 
   if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_get_output: no motion generated yet");
   const auto& m = ctx->ctx.last();
   const bpc::Mat* src = nullptr;
-  switch (which) {
+  const int w = enum_int(which);
+  switch (w) {
     case BPC_OUTPUT_FEATURES: src = &m.features; break;
     case BPC_OUTPUT_FEATURES_NORM: src = &m.features_norm; break;
     case BPC_OUTPUT_JOINTS: src = &m.positions; break;
     case BPC_OUTPUT_ROTATIONS: src = &m.rotations; break;
-    default: return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_get_output: unknown output " + std::to_string(int(which)));
+    default: return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_get_output: unknown output " + std::to_string(w));
   }
-  const size_t n = output_size(ctx, which);
+  const size_t n = output_size(ctx, w);
   if (capacity < n)
     return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_get_output: the output needs " + std::to_string(n) +
                                                    " floats, capacity is " + std::to_string(capacity));
@@ -366,7 +396,7 @@ bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path) {
   BPC_REQUIRE(path, "bpc_write_bvh", "path");
   if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_bvh: no motion generated yet");
   return guarded(BPC_ERR_IO, [&] {
-    ctx->owner->model.write_bvh(path, ctx->ctx.last());
+    ctx->ctx.model().write_bvh(path, ctx->ctx.last());
     return BPC_OK;
   });
 }
@@ -376,7 +406,7 @@ bpc_status bpc_write_json(const bpc_context* ctx, const char* path) {
   BPC_REQUIRE(path, "bpc_write_json", "path");
   if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_json: no motion generated yet");
   return guarded(BPC_ERR_IO, [&] {
-    ctx->owner->model.write_json(path, ctx->ctx.last());
+    ctx->ctx.model().write_json(path, ctx->ctx.last());
     return BPC_OK;
   });
 }
@@ -385,7 +415,7 @@ bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, int n_fram
   BPC_REQUIRE(ctx, "bpc_extract_phase", "ctx");
   BPC_REQUIRE(out, "bpc_extract_phase", "out");
   return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
-    const bpc::Model& m = ctx->owner->model;
+    const bpc::Model& m = ctx->ctx.model();
     if (!m.has_phase_extractor())
       return set_error(BPC_ERR_UNSUPPORTED, "bpc_extract_phase: the model has no phase extractor");
     bpc::phase::PhaseParams p;

@@ -7,11 +7,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
+#include <filesystem>
+#include <limits>
 #include <map>
-#include <sstream>
+#include <new>
 
 #include "bpc/core/config.hpp"
+#include "bpc/core/io.hpp"
 #include "bpc/core/npz.hpp"
 #include "bpc/core/weights.hpp"
 #include "bpc/model/all.hpp"
@@ -92,12 +94,26 @@ class Sha256 {
   }
 };
 
-std::string read_file_bytes(const std::string& path, const std::string& what) {
-  std::ifstream f(path, std::ios::binary);
-  BPC_CHECK(f.good(), what, ": file '", path, "' not found or unreadable");
-  std::ostringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
+// The path of a file model.json names, confined to the model directory: a relative name without "..", whose
+// real path (symlinks resolved) lies inside the directory (a link to /dev/zero or to another tree is refused).
+// The caller reads it with read_regular_file (regular files only, bounded size).
+std::string model_file_path(const std::string& dir, const std::string& name, const std::string& what) {
+  namespace fs = std::filesystem;
+  const fs::path rel(name);
+  BPC_CHECK(!name.empty() && rel.is_relative(), what, ": file '", name,
+            "' must be a name relative to the model directory");
+  for (const auto& part : rel) BPC_CHECK(part != "..", what, ": file '", name, "' leaves the model directory ('..')");
+  const std::string path = dir + "/" + name;
+  std::error_code ec;
+  const fs::path real = fs::canonical(path, ec);
+  if (ec) return path;  // missing: read_regular_file says so, naming the file
+  const fs::path root = fs::canonical(dir, ec);
+  auto r = root.begin();
+  for (auto f = real.begin(); r != root.end() && f != real.end() && *r == *f; ++r, ++f) {
+  }
+  BPC_CHECK(!ec && r == root.end(), what, ": '", path, "' resolves to '", real.string(),
+            "', outside the model directory");
+  return path;
 }
 
 std::string sha256_hex(const std::string& bytes) {
@@ -143,6 +159,7 @@ struct ContextImpl {
   std::vector<Mat> res;
   Mat emb, zero, z, control;
   Motion last;
+  Motion next;  // a generation goes here first; it becomes `last` only when it succeeded
   bool has_last = false;
   explicit ContextImpl(const Model& m) : model(m) {}
 };
@@ -161,22 +178,23 @@ Model Model::load(const std::string& dir_in) {
   const std::string where = "model '" + dir + "'";
   const std::string json_path = dir + "/model.json";
   {
-    std::ifstream probe(json_path);
-    BPC_CHECK(probe.good(), where, ": no model.json (not an exported bpc model directory, or it does not exist)");
+    std::error_code ec;  // a probe that opens nothing (a FIFO would block an open)
+    BPC_CHECK(std::filesystem::exists(json_path, ec), where,
+              ": no model.json (not an exported bpc model directory, or it does not exist)");
   }
   const Config meta = Config::load(json_path);
-  m->format_version = static_cast<int>(meta.at_int("format_version"));
-  BPC_CHECK(m->format_version == kModelFormatVersion, where, ": model.json format_version ", m->format_version,
+  const std::int64_t version = meta.at_int("format_version");  // compared whole: 2^40 + 1 is not 1
+  BPC_CHECK(version == kModelFormatVersion, where, ": model.json format_version ", version,
             " is not supported (this library reads version ", kModelFormatVersion, ")");
+  m->format_version = kModelFormatVersion;
   m->name = meta.string_or("name", "");
   const std::string uncond = meta.string_or("unconditional_text", "zeros");
   BPC_CHECK(uncond == "zeros", where, ": unconditional_text '", uncond, "' is not supported (only \"zeros\")");
 
   // Checked reading of a listed file: existence and SHA-256.
   auto checked = [&](const std::string& what, const Config& entry) -> std::pair<std::string, std::string> {
-    const std::string file = entry.at_string("file");
-    const std::string path = dir + "/" + file;
-    const std::string bytes = detail::read_file_bytes(path, where + ": " + what);
+    const std::string path = detail::model_file_path(dir, entry.at_string("file"), where + ": " + what);
+    const std::string bytes = read_regular_file(path, kMaxNpzFileBytes, where + ": " + what);
     const std::string want = entry.at_string("sha256"), got = detail::sha256_hex(bytes);
     BPC_CHECK(got == want, where, ": ", what, ": checksum mismatch for '", path, "': SHA-256 ", got,
               ", model.json says ", want, " (the file is corrupt or was modified)");
@@ -184,7 +202,8 @@ Model Model::load(const std::string& dir_in) {
   };
 
   // Skeleton, motion statistics.
-  m->skeleton = skel::Skeleton::load(dir + "/" + meta.string_or("skeleton", "skeleton.json"));
+  m->skeleton = skel::Skeleton::load(
+      detail::model_file_path(dir, meta.string_or("skeleton", "skeleton.json"), where + ": skeleton"));
   {
     auto [path, bytes] = checked("motion_stats", meta.sub("motion_stats"));
     const NpzFile st = NpzFile::from_buffer(bytes.data(), bytes.size(), path);
@@ -203,13 +222,13 @@ Model Model::load(const std::string& dir_in) {
 
   // Schedule and sampling defaults.
   const Config sch = meta.sub("schedule");
-  m->schedule = DDPMSchedule(static_cast<int>(sch.int_or("num_train_steps", 1000)), sch.float_or("beta_start", 0.00085),
+  m->schedule = DDPMSchedule(sch.int_in_or("num_train_steps", 1000, 2, 100000), sch.float_or("beta_start", 0.00085),
                              sch.float_or("beta_end", 0.012));
   const std::string bs = sch.string_or("beta_schedule", "scaled_linear");
   BPC_CHECK(bs == "scaled_linear", where, ": schedule.beta_schedule '", bs, "' is not supported (scaled_linear)");
   BPC_CHECK(sch.float_or("lcm_sigma_data", 0.5) == 0.5 && sch.float_or("lcm_timestep_scaling", 10.0) == 10.0, where,
             ": schedule.lcm_sigma_data / lcm_timestep_scaling other than 0.5 / 10 are not supported");
-  m->ddim_offset = static_cast<int>(sch.int_or("ddim_steps_offset", 1));
+  m->ddim_offset = sch.int_in_or("ddim_steps_offset", 1, 0, m->schedule.num_train_steps() - 1);
   m->flow_scale = sch.float_or("flow_time_scale", 1000.0);
   if (sch.has("lcm_timesteps")) {
     const Config lt = sch.sub("lcm_timesteps");
@@ -220,8 +239,14 @@ Model Model::load(const std::string& dir_in) {
       } catch (...) {
         fail(where, ": schedule.lcm_timesteps: key '", it.key(), "' is not a step count");
       }
+      BPC_CHECK(steps >= 1 && steps <= m->schedule.num_train_steps(), where, ": schedule.lcm_timesteps: key '", it.key(),
+                "' is not a step count in [1, num_train_steps]");
       std::vector<int> ts;
-      for (auto v : lt.at_ints(it.key())) ts.push_back(static_cast<int>(v));
+      for (auto v : lt.at_ints(it.key())) {
+        BPC_CHECK(v >= 0 && v < m->schedule.num_train_steps(), where, ": schedule.lcm_timesteps.", it.key(),
+                  ": timestep ", v, " is outside [0, num_train_steps)");
+        ts.push_back(static_cast<int>(v));
+      }
       BPC_CHECK(static_cast<int>(ts.size()) == steps, where, ": schedule.lcm_timesteps.", it.key(), " has ",
                 ts.size(), " timesteps");
       m->lcm_ts[steps] = ts;
@@ -232,15 +257,20 @@ Model Model::load(const std::string& dir_in) {
   if (meta.has("sampling")) {
     const Config s = meta.sub("sampling");
     auto& d = m->defaults;
-    d.lcm_steps = static_cast<int>(s.int_or("lcm_steps", d.lcm_steps));
-    d.ddim_steps = static_cast<int>(s.int_or("ddim_steps", d.ddim_steps));
-    d.flow_steps = static_cast<int>(s.int_or("flow_steps", d.flow_steps));
+    d.lcm_steps = s.int_in_or("lcm_steps", d.lcm_steps, 1, 100000);
+    d.ddim_steps = s.int_in_or("ddim_steps", d.ddim_steps, 1, 100000);
+    d.flow_steps = s.int_in_or("flow_steps", d.flow_steps, 1, 100000);
     d.lcm_guidance = s.float_or("lcm_guidance", d.lcm_guidance);
     d.ddim_guidance = s.float_or("ddim_guidance", d.ddim_guidance);
     d.flow_guidance = s.float_or("flow_guidance", d.flow_guidance);
     d.control_strength = s.float_or("control_strength", d.control_strength);
   }
-  m->vocab = model::Vocabulary::from_json(meta.json().at("vocabulary"));
+  BPC_CHECK(meta.has("vocabulary"), where, ": model.json has no 'vocabulary' (the text encoder's word list)");
+  try {
+    m->vocab = model::Vocabulary::from_json(meta.json().at("vocabulary"));
+  } catch (const Error& e) {
+    fail(where, ": model.json: ", e.what());
+  }
 
   // Components.
   const Config comps = meta.sub("components");
@@ -250,6 +280,9 @@ Model Model::load(const std::string& dir_in) {
     const Config entry = comps.sub(name);
     auto [path, bytes] = checked("component '" + name + "'", entry);
     NpzFile npz = NpzFile::from_buffer(bytes.data(), bytes.size(), path);
+    for (const auto& kv : npz.arrays())  // caught here, not as a NaN motion at generate time
+      BPC_CHECK(kv.second.all_finite(), where, ": component '", name, "': '", path, "': tensor '", kv.first,
+                "' contains NaN or infinity");
     ComponentInfo info;
     info.name = name;
     info.file = entry.at_string("file");
@@ -450,18 +483,11 @@ std::string Model::to_json(const Motion& m, int indent) const {
   BPC_CHECK(m.features.rows() >= 1, "JSON output: empty motion");
   return skel::motion_to_json_string(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton, indent);
 }
-namespace {
-void write_text(const std::string& path, const std::string& text, const char* what) {
-  std::ofstream f(path, std::ios::binary);
-  BPC_CHECK(f.good(), what, ": cannot open '", path, "' for writing");
-  f << text;
-  f.close();
-  BPC_CHECK(f.good(), what, ": error writing '", path, "'");
+void Model::write_bvh(const std::string& path, const Motion& m) const {
+  write_file_atomic(path, to_bvh(m), "BVH output");
 }
-}  // namespace
-void Model::write_bvh(const std::string& path, const Motion& m) const { write_text(path, to_bvh(m), "BVH output"); }
 void Model::write_json(const std::string& path, const Motion& m, int indent) const {
-  write_text(path, to_json(m, indent), "JSON output");
+  write_file_atomic(path, to_json(m, indent), "JSON output");
 }
 
 void Model::validate(const GenerateParams& p) const {
@@ -494,13 +520,17 @@ void Model::validate(const GenerateParams& p) const {
       BPC_CHECK(steps >= 1 && steps <= 10000, "flow: steps must be in [1, 10000], got ", steps);
       break;
   }
-  BPC_CHECK(std::isfinite(guidance_for(p)), "guidance must be finite, got ", guidance_for(p));
+  // The kernels compute in float: a guidance or strength beyond float's range would become infinity.
+  const double fmax = std::numeric_limits<float>::max();
+  BPC_CHECK(std::isfinite(guidance_for(p)) && std::abs(guidance_for(p)) <= fmax,
+            "guidance must be finite (within float range), got ", guidance_for(p));
   if (p.embedding.size() != 0) {
     BPC_CHECK(p.embedding.size() == text_dim(), "text embedding has ", p.embedding.size(), " values, the model takes ",
               text_dim());
     BPC_CHECK(p.embedding.allFinite(), "text embedding contains NaN or infinity");
   } else {
     BPC_CHECK(!p.text.empty(), "no text and no text embedding given");
+    check_text(p.text, "text");
   }
   if (p.control.size() != 0) {
     BPC_CHECK(has_control(p.sampler), "the model has no Phase ControlNet for the ", sname, " sampler");
@@ -510,7 +540,8 @@ void Model::validate(const GenerateParams& p) const {
     BPC_CHECK(p.control.allFinite(), "control phase contains NaN or infinity");
   }
   const double strength = p.strength ? *p.strength : m.defaults.control_strength;
-  BPC_CHECK(std::isfinite(strength), "control strength must be finite, got ", strength);
+  BPC_CHECK(std::isfinite(strength) && std::abs(strength) <= fmax,
+            "control strength must be finite (within float range), got ", strength);
   if (p.initial_noise.size() != 0) {
     BPC_CHECK(p.initial_noise.size() == n_latent() * latent_dim(), "initial noise has ", p.initial_noise.size(),
               " values, the latent is [", n_latent(), ", ", latent_dim(), "]");
@@ -533,17 +564,21 @@ bool Context::has_last() const { return impl_->has_last; }
 
 Mat Context::embed(const std::string& text, std::vector<std::string>* unknown) {
   const ModelImpl& m = *impl_->model.impl_;
+  check_text(text, "text");
   Mat emb;
   auto u = m.text.embed(m.vocab, text, emb, impl_->te);
   if (unknown) *unknown = std::move(u);
   return emb;
 }
 
-const Motion& Context::generate_features(const GenerateParams& p) {
-  detail::ContextImpl& c = *impl_;
+namespace detail {
+
+// Generates the features of `p` into c.next; c.last is not touched (a failed call leaves the context's motion
+// as it was).
+void generate_into_next(ContextImpl& c, const GenerateParams& p) {
   const Model& model = c.model;
-  const ModelImpl& m = *model.impl_;
-  model.validate(p);  // a failed generation before decoding keeps the previous motion
+  const ModelImpl& m = model.impl();
+  model.validate(p);  // every size is checked before any buffer is resized
   const int td = model.text_dim(), n = model.n_latent(), ld = model.latent_dim();
   if (p.embedding.size() != 0) {
     c.emb.resize(1, td);
@@ -589,20 +624,48 @@ const Motion& Context::generate_features(const GenerateParams& p) {
       break;
   }
   m.vae.denormalise_latent_(c.z);
-  c.has_last = false;
-  m.vae.decode(c.z, p.n_frames, c.last.features_norm, c.vae);
-  c.last.features.resize(c.last.features_norm.rows(), c.last.features_norm.cols());
-  c.last.features.array() = (c.last.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();
-  c.last.positions.resize(0, 0);
-  c.last.rotations.resize(0, 0);
-  c.last.fps = model.fps();
+  Motion& out = c.next;
+  m.vae.decode(c.z, p.n_frames, out.features_norm, c.vae);
+  out.features.resize(out.features_norm.rows(), out.features_norm.cols());
+  out.features.array() = (out.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();
+  out.fps = model.fps();
+  BPC_CHECK(out.features.allFinite(), "the generated motion is not finite (NaN or infinity): guidance ", guidance,
+            cn ? " or control strength " + std::to_string(strength) : std::string(), " is too large for this model");
+}
+
+// A buffer of `like`'s size for `m`, allocated aside first (Eigen's resize frees before it allocates).
+void match_size(Mat& m, const Mat& like) {
+  if (m.rows() == like.rows() && m.cols() == like.cols()) return;
+  Mat fresh(like.rows(), like.cols());
+  m.swap(fresh);
+}
+
+// c.next becomes the last motion. The old last's buffers become c.next, kept at the new sizes so that the next
+// call with the same sizes allocates nothing (a failed allocation there only loses that).
+void commit_next(ContextImpl& c) {
+  std::swap(c.last, c.next);
   c.has_last = true;
-  return c.last;
+  try {
+    match_size(c.next.features_norm, c.last.features_norm);
+    match_size(c.next.features, c.last.features);
+  } catch (const std::bad_alloc&) {
+  }
+}
+
+}  // namespace detail
+
+const Motion& Context::generate_features(const GenerateParams& p) {
+  detail::generate_into_next(*impl_, p);
+  impl_->next.positions.resize(0, 0);  // features only
+  impl_->next.rotations.resize(0, 0);
+  detail::commit_next(*impl_);
+  return impl_->last;
 }
 
 const Motion& Context::generate(const GenerateParams& p) {
-  generate_features(p);
-  impl_->model.kinematics(impl_->last);
+  detail::generate_into_next(*impl_, p);
+  impl_->model.kinematics(impl_->next);
+  detail::commit_next(*impl_);
   return impl_->last;
 }
 

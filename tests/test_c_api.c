@@ -230,6 +230,98 @@ int main(void) {
   EXPECT_STATUS(bpc_extract_phase(ctx, feats, 0, 1, &ph), BPC_ERR_INVALID_ARGUMENT, "n_frames must be >= 1");
   CHECK(strlen(bpc_last_error()) > 0);
 
+  /* Issue #12: absurd control sizes are refused before any buffer is resized (they used to resize the context's
+   * control buffer first: BPC_ERR_OUT_OF_MEMORY, then a double free in the next call or bpc_context_free). */
+  p = bpc_generate_default_params();
+  p.text = "a person walks";
+  p.n_frames = 8;
+  p.control_manifold = manifold;
+  p.control_frames = 1 << 30;
+  p.control_width = 1 << 30;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "control phase has 1073741824 frames");
+  p.control_frames = 8;
+  p.control_width = -5;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "control phase has -5 columns");
+  p.control_manifold = NULL;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL); /* the context is still sound */
+  CHECK(bpc_motion_frames(ctx) == 8);
+
+  /* A failed generate leaves the context as it was: the last motion, its joints and features unchanged. */
+  {
+    const size_t nf = bpc_output_size(ctx, BPC_OUTPUT_FEATURES), nj = bpc_output_size(ctx, BPC_OUTPUT_JOINTS);
+    float* before = (float*)malloc(sizeof(float) * nf);
+    float* after = (float*)malloc(sizeof(float) * nf);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES, before, nf), BPC_OK, NULL);
+    p.sampler = BPC_SAMPLER_DDIM;
+    p.steps = 3;
+    p.guidance = 3e38; /* finite, within float range, and far too large: the motion is not finite */
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "not finite");
+    CHECK(bpc_motion_frames(ctx) == 8);
+    CHECK(bpc_output_size(ctx, BPC_OUTPUT_JOINTS) == nj);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES, after, nf), BPC_OK, NULL);
+    CHECK(memcmp(before, after, sizeof(float) * nf) == 0);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_JOINTS, joints, nj), BPC_OK, NULL);
+    p.guidance = 1e300; /* beyond float */
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "within float range");
+    p.sampler = BPC_SAMPLER_LCM;
+    p.steps = 0;
+    p.guidance = -1;
+    free(before);
+    free(after);
+  }
+
+  /* Enum values outside their enumerators are errors, read without loading them as the enum type. */
+  CHECK(bpc_output_size(ctx, (bpc_output)99) == 0);
+  EXPECT_STATUS(bpc_get_output(ctx, (bpc_output)99, feats, 1000), BPC_ERR_INVALID_ARGUMENT, "unknown output 99");
+  EXPECT_STATUS(bpc_get_output(ctx, (bpc_output)-1, feats, 1000), BPC_ERR_INVALID_ARGUMENT, "unknown output -1");
+  CHECK(strcmp(bpc_status_name((bpc_status)42), "BPC_ERR_UNKNOWN") == 0);
+  p.sampler = (bpc_sampler)-3;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "unknown sampler -3");
+  p.sampler = BPC_SAMPLER_LCM;
+
+  /* Text must be valid UTF-8. */
+  p.text = "a person \xff walks";
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "invalid UTF-8 at byte offset 9");
+  EXPECT_STATUS(bpc_embed(ctx, "caf\xc3", emb, (size_t)info.text_dim), BPC_ERR_INVALID_ARGUMENT, "invalid UTF-8");
+  EXPECT_STATUS(bpc_embed(ctx, "a person walks \xc3\xa9", emb, (size_t)info.text_dim), BPC_OK, NULL);
+  p.text = "a person walks";
+
+  /* Edits: absurd, negative and non-finite scales and shifts, and blends beyond any clip, are refused. */
+  {
+    static const char* const bad[][2] = {{"right_arm.A*=1e308", "scale must be in [0, 1000]"},
+                                         {"right_arm.S+=1e300", "shift must be in [-1000, 1000]"},
+                                         {"right_arm.A*=2@1:5:2147483647", "blend 2147483647 is more than 1000000"}};
+    size_t i;
+    for (i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+      edits[0] = bad[i][0];
+      EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                    bad[i][1]);
+    }
+  }
+  edits[0] = "right_arm.A*=2@1:5:1000000"; /* a ramp longer than the clip: fine, and quick */
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, edits, 1, NULL, 0, NULL, manifold, nman), BPC_OK, NULL);
+  es.part = "right_arm"; es.kind = 'A'; es.channel = -1; es.value = -2.0; es.start = 0; es.end = -1; es.blend = 0;
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, NULL, 0, &es, 1, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "scale must be in [0, 1000], got -2");
+  es.value = 2.0; es.start = 1; es.end = 5; es.blend = 2147483647; /* the struct path reaches the same check */
+  EXPECT_STATUS(bpc_apply_edits(model, &ph, NULL, 0, &es, 1, NULL, manifold, nman), BPC_ERR_INVALID_ARGUMENT,
+                "blend must be at most 1000000");
+
+  /* A context stays usable after its model is freed (it shares the model's data). */
+  {
+    bpc_model* m2 = NULL;
+    bpc_context* c2 = NULL;
+    EXPECT_STATUS(bpc_model_load(BPC_DATA_DIR "/test_model", &m2), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_context_create(m2, &c2), BPC_OK, NULL);
+    bpc_model_free(m2);
+    EXPECT_STATUS(bpc_generate(c2, &p), BPC_OK, NULL);
+    CHECK(bpc_output_size(c2, BPC_OUTPUT_JOINTS) == (size_t)8 * 21 * 3);
+    EXPECT_STATUS(bpc_get_output(c2, BPC_OUTPUT_JOINTS, joints, bpc_output_size(c2, BPC_OUTPUT_JOINTS)), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_write_json(c2, "test_c_api_freed_model.json"), BPC_OK, NULL);
+    bpc_context_free(c2);
+    remove("test_c_api_freed_model.json");
+  }
+
   free(feats); free(joints); free(emb); free(manifold);
   free(A); free(F); free(S); free(B); free(A2); free(F2); free(S2); free(B2);
   bpc_context_free(ctx);

@@ -18,6 +18,7 @@
 #include <limits>
 #include <thread>
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
@@ -26,9 +27,11 @@
 #include <omp.h>
 #endif
 
+#include "bpc/core/npz.hpp"
 #include "bpc/pipeline.hpp"
 #include "bpc/skeleton/all.hpp"
 #include "golden.hpp"
+#include "npz_builder.hpp"
 
 using namespace bpc;
 using bpc::test::data_path;
@@ -398,7 +401,142 @@ TEST(Pipeline, ModelLoadErrors) {
   }
   {
     const std::string d = model_copy("missing", [](nlohmann::json& j) { j["components"]["vae"]["file"] = "gone.npz"; });
-    expect_error([&] { Model::load(d); }, "gone.npz' not found");
+    expect_error([&] { Model::load(d); }, "gone.npz': not found");
     std::filesystem::remove_all(d);
   }
+}
+
+// ---- issue #12: model directories, failed generations, text ---------------------------------------------
+namespace {
+
+std::string sha256_of(const std::string& path) {
+  const std::string cmd = "sha256sum '" + path + "'";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  char buf[65] = {0};
+  if (p) {
+    if (std::fread(buf, 1, 64, p) != 64) buf[0] = 0;
+    ::pclose(p);
+  }
+  return buf;
+}
+
+std::string shape_tuple(const Shape& s) {
+  std::string t = "(";
+  for (size_t i = 0; i < s.size(); ++i) t += std::to_string(s[i]) + (s.size() == 1 || i + 1 < s.size() ? ", " : "");
+  return t + ")";
+}
+
+}  // namespace
+
+TEST(Pipeline, ModelJsonNumbersAreRangeChecked) {
+  struct Case {
+    const char* tag;
+    std::function<void(nlohmann::json&)> edit;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"fv", [](nlohmann::json& j) { j["format_version"] = (1LL << 40) + 1; },
+       "format_version 1099511627777 is not supported"},
+      {"steps", [](nlohmann::json& j) { j["schedule"]["num_train_steps"] = (1LL << 40) + 1; },
+       "schedule.num_train_steps: 1099511627777 is outside [2, 100000]"},
+      {"lcm", [](nlohmann::json& j) { j["sampling"]["lcm_steps"] = 4294967297LL; },
+       "sampling.lcm_steps: 4294967297 is outside [1, 100000]"},
+      {"vocab", [](nlohmann::json& j) { j.erase("vocabulary"); }, "model.json has no 'vocabulary'"},
+      {"vocab_type", [](nlohmann::json& j) { j["vocabulary"] = 3; }, "vocabulary: expected an array of words"},
+      {"dotdot", [](nlohmann::json& j) { j["components"]["vae"]["file"] = "../test_model/vae.npz"; },
+       "file '../test_model/vae.npz' leaves the model directory"},
+      {"abs", [](nlohmann::json& j) { j["components"]["vae"]["file"] = "/etc/passwd"; },
+       "file '/etc/passwd' must be a name relative to the model directory"},
+      {"skel", [](nlohmann::json& j) { j["skeleton"] = "../../skeleton.json"; }, "leaves the model directory"},
+  };
+  for (const auto& c : cases) {
+    const std::string d = model_copy(c.tag, c.edit);
+    try {
+      Model::load(d);
+      ADD_FAILURE() << c.tag << ": no error";
+    } catch (const Error& e) {  // a bpc::Error (BPC_ERR_MODEL), not a JSON library exception
+      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << c.tag << ": " << e.what();
+    }
+    std::filesystem::remove_all(d);
+  }
+}
+
+TEST(Pipeline, ModelComponentsMustBeRegularFilesInsideTheDirectory) {
+  namespace fs = std::filesystem;
+  auto expect_load_error = [](const std::string& tag, const std::function<void(const fs::path&)>& change,
+                              const std::string& part) {
+    const std::string d = model_copy(tag, [](nlohmann::json&) {});
+    change(d);
+    expect_error([&] { Model::load(d); }, part);
+    fs::remove_all(d);
+  };
+  // a FIFO used to block the load forever, a link to /dev/zero to read until memory ran out
+  expect_load_error("fifo", [](const fs::path& d) {
+    fs::remove(d / "vae.npz");
+    ASSERT_EQ(::mkfifo((d / "vae.npz").c_str(), 0600), 0);
+  }, "vae.npz' is a FIFO, not a regular file");
+  expect_load_error("devzero", [](const fs::path& d) {
+    fs::remove(d / "vae.npz");
+    fs::create_symlink("/dev/zero", d / "vae.npz");
+  }, "resolves to '/dev/zero', outside the model directory");
+  expect_load_error("outside", [](const fs::path& d) {  // the right bytes, but from another tree
+    fs::remove(d / "vae.npz");
+    fs::create_symlink(fs::canonical(data_path("test_model/vae.npz")), d / "vae.npz");
+  }, "outside the model directory");
+  expect_load_error("json_fifo", [](const fs::path& d) {
+    fs::remove(d / "model.json");
+    ASSERT_EQ(::mkfifo((d / "model.json").c_str(), 0600), 0);
+  }, "is a FIFO");
+  // a link inside the directory is fine
+  const std::string d = model_copy("inner_link", [](nlohmann::json&) {});
+  fs::rename(fs::path(d) / "vae.npz", fs::path(d) / "vae_real.npz");
+  fs::create_symlink("vae_real.npz", fs::path(d) / "vae.npz");
+  EXPECT_NO_THROW(Model::load(d));
+  fs::remove_all(d);
+}
+
+TEST(Pipeline, NonFiniteWeightsAreRefusedAtLoad) {
+  namespace fs = std::filesystem;
+  std::string d = model_copy("nan", [](nlohmann::json&) {});
+  const std::string vae = d + "/vae.npz";
+  const NpzFile z = NpzFile::load(vae);
+  std::vector<test::ZipEntry> entries;
+  std::string poisoned;
+  for (const auto& [name, a] : z.arrays()) {
+    std::vector<float> v = a.values<float>();
+    if (poisoned.empty() && !v.empty()) v[0] = std::numeric_limits<float>::quiet_NaN(), poisoned = name;
+    entries.push_back({name + ".npy", test::npy_f32(v, shape_tuple(a.shape)), false});
+  }
+  const test::Bytes bytes = test::make_zip(entries);
+  std::ofstream(vae, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(d + "/model.json"));
+  j["components"]["vae"]["sha256"] = sha256_of(vae);
+  std::ofstream(d + "/model.json") << j.dump(1);
+  expect_error([&] { Model::load(d); }, "component 'vae': '" + vae + "': tensor '" + poisoned + "' contains NaN");
+  fs::remove_all(d);
+}
+
+TEST(Pipeline, FailedGenerateLeavesTheContextAsItWas) {
+  const Model& model = test_model();
+  Context ctx(model);
+  const Motion before = ctx.generate(params(SamplerKind::LCM, 1));  // a copy
+  ASSERT_GT(before.positions.size(), 0);
+  GenerateParams bad = params(SamplerKind::DDIM, 3);
+  bad.guidance = 3e38;  // passes validation (finite, float range), makes the motion non-finite
+  expect_error([&] { ctx.generate(bad); }, "the generated motion is not finite");
+  expect_error([&] { ctx.generate_features(bad); }, "the generated motion is not finite");
+  bad.guidance = 1e300;
+  expect_error([&] { ctx.generate(bad); }, "guidance must be finite (within float range)");
+  bad = params(SamplerKind::LCM, 1);
+  bad.text = "a person \xff walks";
+  expect_error([&] { ctx.generate(bad); }, "text: invalid UTF-8 at byte offset 9");
+  expect_error([&] { ctx.embed(std::string("a person\0walks", 14)); }, "text: contains a NUL byte at offset 8");
+  ASSERT_TRUE(ctx.has_last());
+  EXPECT_EQ(ctx.last().features, before.features);
+  EXPECT_EQ(ctx.last().features_norm, before.features_norm);
+  EXPECT_EQ(ctx.last().positions, before.positions);
+  EXPECT_EQ(ctx.last().rotations, before.rotations);
+  // and the context still generates, the same as a fresh one
+  Context fresh(model);
+  EXPECT_EQ(ctx.generate(params(SamplerKind::Flow, 2)).features, fresh.generate(params(SamplerKind::Flow, 2)).features);
 }

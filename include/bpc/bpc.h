@@ -4,7 +4,8 @@
  *
  * OWNERSHIP
  *   - bpc_model_load() returns a model the caller frees with bpc_model_free(); bpc_context_create() returns a
- *     context freed with bpc_context_free(). Free every context of a model before the model.
+ *     context freed with bpc_context_free(). A context shares the model's data: the model and its contexts
+ *     may be freed in any order (a context stays usable after bpc_model_free of its model).
  *   - Every output goes to a buffer the CALLER owns: query its size first (bpc_output_size, bpc_phase_size,
  *     bpc_model_get_info), pass the buffer and its capacity in floats; a too small buffer is an error
  *     (BPC_ERR_BUFFER_TOO_SMALL), never an overflow.
@@ -20,7 +21,9 @@
  *
  * ERRORS
  *   Every function returning bpc_status catches all C++ exceptions. BPC_OK (0) is success; on failure the
- *   message is in bpc_last_error(). NULL arguments are errors (BPC_ERR_INVALID_ARGUMENT), never crashes.
+ *   message is in bpc_last_error(). NULL arguments are errors (BPC_ERR_INVALID_ARGUMENT), never crashes; so are
+ *   enum values outside their enumerators and text that is not valid UTF-8. A failed call leaves its context as
+ *   it was (the last motion, if any, is still the last successful one). docs/api.md "Guarantees".
  *
  * LAYOUTS (row-major float32)
  *   features [T, D]; joint positions [T, J, 3] (metres, global); rotations [T, J, 4] unit quaternions w x y z
