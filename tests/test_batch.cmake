@@ -65,6 +65,29 @@ if(CMAKE_SCRIPT_MODE_FILE)
       message(FATAL_ERROR "edited_phase.npz: not a zip with ${entry}.npy")
     endif()
   endforeach()
+  # issue #12: a job's output may not replace an input (its own control, the job file), and --report may not
+  # replace the job file; both are refused before anything is written.
+  file(SHA256 "${WORK}/ref.npy" ref_before)
+  file(WRITE "${WORK}/jobs2.json" [=[
+[{"text": "a person walks forward", "frames": 40, "control": "ref.npy", "out": "ref.npy"},
+ {"text": "a person walks forward", "frames": 8, "out": "jobs2.json"}]
+]=])
+  execute_process(COMMAND "${CLI}" batch "${WORK}/jobs2.json" --out-dir "${WORK}" --model "${MODEL}"
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  message("$ bpc batch jobs2.json\n--- exit ${rc}\n--- stderr\n${err}")
+  if(NOT rc EQUAL 1 OR NOT err MATCHES "job 0: error: refusing to overwrite the input '[^']*ref.npy'"
+     OR NOT err MATCHES "job 1: error: refusing to overwrite the input '[^']*jobs2.json'")
+    message(FATAL_ERROR "a job's output replacing its control input or the job file was not refused")
+  endif()
+  file(SHA256 "${WORK}/ref.npy" ref_after)
+  if(NOT ref_before STREQUAL ref_after OR NOT EXISTS "${WORK}/jobs2.json")
+    message(FATAL_ERROR "an input was modified")
+  endif()
+  execute_process(COMMAND "${CLI}" batch "${WORK}/jobs2.json" --out-dir "${WORK}/x" --model "${MODEL}"
+                  --report "${WORK}/jobs2.json" RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(NOT rc EQUAL 1 OR NOT err MATCHES "refusing to overwrite the input '[^']*jobs2.json' with the output .*--report")
+    message(FATAL_ERROR "--report replacing the job file was not refused: ${err}")
+  endif()
   file(READ "${WORK}/report.json" rep)
   if(CMAKE_VERSION VERSION_LESS 3.19)
     return()  # string(JSON) needs CMake 3.19

@@ -7,7 +7,8 @@
 # 2. run as a script (cmake -DCLI=... -DARGS=a|b|c -DEXPECT_RC=n -DEXPECT_RE=regex -P test_cli.cmake): runs one
 #    CLI case. ARGS separates arguments with '|'. Optional: -DSET_MODEL_ENV=dir (sets $BPC_MODEL),
 #    -DUNSET_MODEL_ENV=1, -DCOPY_FROM=src -DCOPY_TO=dst (a scratch input), -DWRITE_BAD_BVH=path (a malformed
-#    BVH), -DUNCHANGED=path (the file's SHA-256 must be the same after the run), -DEXISTS=path (must exist).
+#    BVH), -DUNCHANGED=path (the file's SHA-256 must be the same after the run), -DEXISTS=path (must exist),
+#    -DCOPY_DIR_FROM=dir -DCOPY_DIR_TO=dir (a scratch copy of a folder, e.g. a model directory).
 if(CMAKE_SCRIPT_MODE_FILE)
   string(REPLACE "|" ";" args "${ARGS}")
   if(DEFINED SET_MODEL_ENV)
@@ -18,6 +19,10 @@ if(CMAKE_SCRIPT_MODE_FILE)
   endif()
   if(DEFINED COPY_FROM)
     configure_file("${COPY_FROM}" "${COPY_TO}" COPYONLY)
+  endif()
+  if(DEFINED COPY_DIR_FROM)
+    file(REMOVE_RECURSE "${COPY_DIR_TO}")
+    file(COPY "${COPY_DIR_FROM}/" DESTINATION "${COPY_DIR_TO}")
   endif()
   if(DEFINED WRITE_BAD_BVH)
     file(WRITE "${WRITE_BAD_BVH}" "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.05\n0 0 0 0 0 0\n")
@@ -124,9 +129,18 @@ else()
     -DWRITE_BAD_BVH=${_o}/bad2.bvh)
   bpc_cli_test(control_frames_mismatch 1 "--frames 30 differs from the control reference"
     "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--frames|30|--out|${_o}/x.bvh")
-  bpc_cli_test(out_is_control 1 "refusing to overwrite the control input"
+  bpc_cli_test(out_is_control 1 "refusing to overwrite the input '.*ref_copy.bvh' with the output"
     "generate|--model|${_m}|--text|${_t}|--control|${_o}/ref_copy.bvh|--out|${_o}/ref_copy.bvh"
     -DCOPY_FROM=${_ref} -DCOPY_TO=${_o}/ref_copy.bvh -DUNCHANGED=${_o}/ref_copy.bvh)
+  # issue #12: every output is checked before anything is written (a.bvh used to be replaced, then --json fail)
+  bpc_cli_test(json_folder_missing 1 "--json '/nonexistent/x.json': the folder '/nonexistent' does not exist"
+    "generate|--model|${_m}|--text|${_t}|--frames|8|--out|${_o}/keep.bvh|--json|/nonexistent/x.json"
+    -DCOPY_FROM=${_ref} -DCOPY_TO=${_o}/keep.bvh -DUNCHANGED=${_o}/keep.bvh)
+  bpc_cli_test(out_is_model_file 1 "refusing to overwrite the input '.*model_copy/model.json' with the output"
+    "generate|--model|${_o}/model_copy|--text|${_t}|--frames|8|--out|${_o}/x.bvh|--json|${_o}/model_copy/model.json"
+    -DCOPY_DIR_FROM=${_m} -DCOPY_DIR_TO=${_o}/model_copy -DUNCHANGED=${_o}/model_copy/model.json)
+  bpc_cli_test(out_is_directory 1 "--out '${_o}' is a directory"
+    "generate|--model|${_m}|--text|${_t}|--frames|8|--out|${_o}")
   bpc_cli_test(missing_model 1 "no model.json"
     "generate|--model|/nonexistent/model|--text|${_t}|--frames|8|--out|${_o}/x.bvh")
   bpc_cli_test(phase_missing_file 1 "BVH file '/nonexistent.bvh' not found" "phase|/nonexistent.bvh|--model|${_m}")

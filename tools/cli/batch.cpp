@@ -40,10 +40,12 @@
 #include <zlib.h>
 
 #include "bpc/core/config.hpp"
+#include "bpc/core/io.hpp"
 #include "bpc/core/npz.hpp"
 #include "bpc/core/weights.hpp"
 #include "bpc/model/vae.hpp"
 #include "bpc/pipeline.hpp"
+#include "outputs.hpp"
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -72,14 +74,6 @@ std::string npy_bytes(const float* data, const std::vector<std::int64_t>& shape)
   out += dict;
   out.append(reinterpret_cast<const char*>(data), static_cast<size_t>(n) * 4);
   return out;
-}
-
-void write_file(const std::string& path, const std::string& bytes) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  BPC_CHECK(f.good(), "cannot open '", path, "' for writing");
-  f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  f.close();
-  BPC_CHECK(f.good(), "write error on '", path, "'");
 }
 
 void put16(std::string& s, std::uint32_t v) {
@@ -157,6 +151,7 @@ const bpc::Mat& load_ref(RefCache& c, const std::string& path, int n_features) {
 
 struct Batch {
   const bpc::Model& model;
+  std::vector<std::string> inputs;  // the model's files and the job file
   bpc::Context ctx;
   bpc::model::MotionVAE vae;  // built on the first reconstruct job (the Model keeps its own private)
   bpc::model::MotionVAE::Workspace vae_ws;
@@ -224,6 +219,12 @@ struct Batch {
       }
       if (phase_name) BPC_CHECK(model.has_phase_extractor(), "'phase_out' needs a model with a phase extractor");
     }
+    std::vector<std::string> job_inputs = inputs;
+    for (const char* k : {"control", "reconstruct"})
+      if (auto p = str(k)) job_inputs.push_back(resolve(base, *p));
+    const std::string out_path = (out_dir / out_name).string();
+    bpc_cli::check_output(out_path, job_inputs, "'out'");
+    if (phase_name) bpc_cli::check_output((out_dir / *phase_name).string(), job_inputs, "'phase_out'");
 
     const bpc::Mat* result = nullptr;
     bpc::Mat recon;
@@ -298,15 +299,21 @@ struct Batch {
     }
 
     const bpc::Mat& f = *result;
-    write_file((out_dir / out_name).string(), npy_bytes(f.data(), {f.rows(), f.cols()}));
+    // Both outputs are complete temporary files before either replaces its target.
+    bpc::AtomicFile out_file(out_path, "job output");
+    out_file.write(npy_bytes(f.data(), {f.rows(), f.cols()}));
+    std::optional<bpc::AtomicFile> phase_file;
     if (phase_name) {
       const bpc::phase::PhaseParams ph = ctx.extract_phase(model.normalise(f));
       const std::vector<std::int64_t> shape = {ph.n_frames(), ph.n_parts, ph.n_channels};
-      write_file((out_dir / *phase_name).string(), npz_bytes({{"A", npy_bytes(ph.A.data(), shape)},
-                                                              {"F", npy_bytes(ph.F.data(), shape)},
-                                                              {"S", npy_bytes(ph.S.data(), shape)},
-                                                              {"B", npy_bytes(ph.B.data(), shape)}}));
+      phase_file.emplace((out_dir / *phase_name).string(), "job phase output");
+      phase_file->write(npz_bytes({{"A", npy_bytes(ph.A.data(), shape)},
+                                   {"F", npy_bytes(ph.F.data(), shape)},
+                                   {"S", npy_bytes(ph.S.data(), shape)},
+                                   {"B", npy_bytes(ph.B.data(), shape)}}));
     }
+    out_file.commit();
+    if (phase_file) phase_file->commit();
     return static_cast<int>(f.rows());
   }
 };
@@ -343,10 +350,9 @@ int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::stri
 
   json doc;
   {
-    std::ifstream f(*jobs_path);
-    BPC_CHECK(f.good(), "job file '", *jobs_path, "': cannot open");
+    const std::string text = bpc::read_regular_file(*jobs_path, bpc::kMaxJsonFileBytes, "job file '" + *jobs_path + "'");
     try {
-      doc = json::parse(f);
+      doc = json::parse(text);
     } catch (const json::exception& e) {
       bpc::fail("job file '", *jobs_path, "': invalid JSON: ", e.what());
     }
@@ -371,9 +377,17 @@ int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::stri
   BPC_CHECK(fs::is_directory(*out_dir), "--out-dir '", *out_dir, "' is not a directory and cannot be created");
   const fs::path base = fs::path(*jobs_path).parent_path();
 
+  // The inputs no output may replace: the model's files and the job file (and each job's own references,
+  // Batch::run). A job may write what a later job reads (a reference generated in the same run).
+  const std::string mdir = model_dir_fn(model_arg ? &*model_arg : nullptr);
+  std::vector<std::string> inputs = bpc_cli::model_files(mdir);
+  inputs.push_back(*jobs_path);
+  if (report) bpc_cli::check_output(*report, inputs, "--report");
+
   const auto t_load = std::chrono::steady_clock::now();
-  const bpc::Model model = bpc::Model::load(model_dir_fn(model_arg ? &*model_arg : nullptr));
+  const bpc::Model model = bpc::Model::load(mdir);
   Batch b(model);
+  b.inputs = std::move(inputs);
   const auto t0 = std::chrono::steady_clock::now();
   json rep = json::array();
   int failed = 0;
@@ -413,9 +427,7 @@ int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::stri
   if (report) {
     json j = {{"jobs", rep}, {"n_jobs", jobs.size()}, {"failed", failed}, {"wall_s", wall}, {"load_s", load_s},
               {"model", model.dir()}};
-    std::ofstream f(*report);
-    BPC_CHECK(f.good(), "cannot open the report '", *report, "' for writing");
-    f << j.dump(1) << "\n";
+    bpc::write_file_atomic(*report, j.dump(1) + "\n", "report");
   }
   return failed ? 1 : 0;
 }

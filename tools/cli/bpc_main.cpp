@@ -24,8 +24,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bpc/core/io.hpp"
 #include "bpc/pipeline.hpp"
 #include "bpc/skeleton/skeleton.hpp"
+#include "outputs.hpp"
 
 #ifndef BPC_DEFAULT_MODEL_DIR
 #define BPC_DEFAULT_MODEL_DIR "data/model"
@@ -163,12 +165,6 @@ std::string batch_model_dir(const std::string* arg) {
   return model_dir(a);
 }
 
-bool same_file(const std::string& a, const std::string& b) {
-  std::error_code ec;
-  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
-  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
-}
-
 void require_file(const std::string& path, const char* what) {
   std::error_code ec;
   BPC_CHECK(fs::exists(path, ec), what, " '", path, "' not found");
@@ -188,12 +184,7 @@ int cmd_generate(const Args& a) {
   const std::string* control = get("--control");
   if (!out && !json) usage_error("generate needs --out OUT.bvh and/or --json OUT.json");
   if (get("--strength") && !control && a.edits.empty()) usage_error("--strength needs --control or --edit");
-  // Never overwrite an input file.
-  for (const std::string* o : {out, json}) {
-    if (o && control && same_file(*o, *control))
-      bpc::fail("refusing to overwrite the control input '", *control, "' with the output '", *o, "'");
-  }
-  if (out && json && same_file(*out, *json)) usage_error("--out and --json name the same file '" + *out + "'");
+  if (out && json && bpc::same_file(*out, *json)) usage_error("--out and --json name the same file '" + *out + "'");
 
   bpc::GenerateParams p;
   p.text = *get("--text");
@@ -214,8 +205,14 @@ int cmd_generate(const Args& a) {
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
   if (control) require_file(*control, "control BVH");
+  // Every output is checked against every input before the model is loaded and anything is written.
+  const std::string mdir = model_dir(a);
+  std::vector<std::string> inputs = bpc_cli::model_files(mdir);
+  if (control) inputs.push_back(*control);
+  if (out) bpc_cli::check_output(*out, inputs, "--out");
+  if (json) bpc_cli::check_output(*json, inputs, "--json");
 
-  const bpc::Model model = bpc::Model::load(model_dir(a));
+  const bpc::Model model = bpc::Model::load(mdir);
   bpc::Context ctx(model);
   std::vector<std::string> unknown;
   p.embedding = ctx.embed(p.text, &unknown);
@@ -247,8 +244,12 @@ int cmd_generate(const Args& a) {
     }
   }
   const bpc::Motion& m = ctx.generate(p);
-  if (out) model.write_bvh(*out, m);
-  if (json) model.write_json(*json, m, 1);
+  // Both outputs are complete temporary files before either replaces its target.
+  std::optional<bpc::AtomicFile> out_file, json_file;
+  if (out) out_file.emplace(*out, "BVH output"), out_file->write(model.to_bvh(m));
+  if (json) json_file.emplace(*json, "JSON output"), json_file->write(model.to_json(m, 1));
+  if (out_file) out_file->commit();
+  if (json_file) json_file->commit();
   std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s\n", m.n_frames(),
                bpc::sampler_kind_name(p.sampler), model.steps_for(p), model.steps_for(p) == 1 ? "" : "s",
                static_cast<unsigned long long>(p.seed),
