@@ -25,6 +25,7 @@ bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
 bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
+bpc_add_test_binary(bpc_thread_tests test_threads.cpp)  # the tsan preset's test (CMakePresets.json)
 
 # Python reference tests (tools/bpc_ref): run when /usr/bin/python3 has torch and numpy
 # (scripts/setup.sh --python installs them); the C++ tests never need Python.
