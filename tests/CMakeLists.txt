@@ -6,6 +6,7 @@ set(BPC_CORE_TEST_SOURCES
   test_npz.cpp
   test_weights.cpp
   test_config.cpp
+  test_io.cpp
 )
 set(BPC_NN_TEST_SOURCES
   test_nn.cpp
@@ -24,6 +25,7 @@ bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
 bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
+bpc_add_test_binary(bpc_thread_tests test_threads.cpp)  # the tsan preset's test (CMakePresets.json)
 
 # Python reference tests (tools/bpc_ref): run when /usr/bin/python3 has torch and numpy
 # (scripts/setup.sh --python installs them); the C++ tests never need Python.
