@@ -447,6 +447,7 @@ TEST(Skeleton, ControlFeaturesKeepTheFrameCount) {
   EXPECT_LT((full.topRows(T - 1) - plain).cwiseAbs().maxCoeff(), 1e-6f);
   EXPECT_THROW(extended_by_one_frame(Motion(1, s.n_joints(), s.fps)), Error);
   std::remove(path.c_str());
+}
 
 // ---- issue #12: memory and time bounds of the BVH reader ------------------------------------------------
 // The header's frame count is a claim: nothing is reserved from it (Frames: 100000000 used to reserve ~100 GB).
