@@ -153,7 +153,7 @@ int main(void) {
   EXPECT_STATUS(bpc_write_json(ctx, "test_c_api_out.json"), BPC_OK, NULL);
   EXPECT_STATUS(bpc_write_bvh(ctx, "/nonexistent/dir/x.bvh"), BPC_ERR_IO, "cannot open");
   EXPECT_STATUS(bpc_load_bvh_features(model, bvh_path, NULL, 0, &n_ref), BPC_OK, NULL);
-  CHECK(n_ref == frames - 1);
+  CHECK(n_ref == frames); /* a T-frame BVH reads back as T rows: control round trips keep their length */
   EXPECT_STATUS(bpc_load_bvh_features(model, "/nonexistent.bvh", NULL, 0, &n_ref), BPC_ERR_IO, "nonexistent.bvh");
 
   /* Bad inputs. */

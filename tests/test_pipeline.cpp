@@ -173,8 +173,11 @@ TEST(Pipeline, SamplersMatchPython) {
   expect_close(ctx.generate(p).features_norm, g, "lcm2_w3", kTolE2E);
   expect_close(ctx.generate(params(SamplerKind::DDIM, 0)).features_norm, g, "ddim_default", kTolE2E);
   expect_close(ctx.generate(params(SamplerKind::Flow, 0)).features_norm, g, "flow_default", kTolE2E);
-  // Kinematics of lcm1: joint positions from the unnormalised features (metres).
-  const Motion& m = ctx.generate(params(SamplerKind::LCM, 1));
+  // Kinematics of lcm1: joint positions from the unnormalised features (metres), as decoded (the reference is
+  // recover_from_ric; the foot lock is tested in test_skeleton.cpp).
+  GenerateParams raw = params(SamplerKind::LCM, 1);
+  raw.foot_lock = false;
+  const Motion& m = ctx.generate(raw);
   expect_close(m.positions, g, "lcm1_positions", kTolE2E);
   EXPECT_EQ(m.rotations.rows(), 8);
   EXPECT_EQ(m.rotations.cols(), 21 * 4);
@@ -405,12 +408,12 @@ TEST(Pipeline, BvhAndJsonOutput) {
   EXPECT_EQ(j["positions"].size(), 20u);
   // A written BVH is a valid reference motion: features, phase, control.
   const Mat f = model.load_bvh_features(bvh);
-  EXPECT_EQ(f.rows(), 19);
+  EXPECT_EQ(f.rows(), 20);  // the same length: control round trips keep their frame count
   const phase::PhaseParams ph = ctx.extract_phase(model.normalise(f));
-  EXPECT_EQ(ph.n_frames(), 19);
-  GenerateParams p = params(SamplerKind::LCM, 1, 19);
+  EXPECT_EQ(ph.n_frames(), 20);
+  GenerateParams p = params(SamplerKind::LCM, 1, 20);
   p.control = model.apply_edits(ph, std::vector<std::string>{"right_arm.A*=1.5"});
-  EXPECT_EQ(ctx.generate(p).n_frames(), 19);
+  EXPECT_EQ(ctx.generate(p).n_frames(), 20);
   std::remove(bvh.c_str());
   std::remove(js.c_str());
 }
@@ -478,8 +481,8 @@ TEST(Pipeline, BadInputs) {
 TEST(Pipeline, ModelLoadErrors) {
   expect_error([] { Model::load("/nonexistent/bpc_model"); }, "no model.json");
   {
-    const std::string d = model_copy("version", [](nlohmann::json& j) { j["format_version"] = 2; });
-    expect_error([&] { Model::load(d); }, "format_version 2 is not supported");
+    const std::string d = model_copy("version", [](nlohmann::json& j) { j["format_version"] = 3; });
+    expect_error([&] { Model::load(d); }, "format_version 3 is not supported");
     std::filesystem::remove_all(d);
   }
   {
