@@ -1,18 +1,31 @@
 cmake_minimum_required(VERSION 3.18)
 project(bpc VERSION 0.1.0 LANGUAGES C CXX)
 
-# ---- options -------------------------------------------------------------------------------------------
-option(BPC_NATIVE "Compile with -march=native" ON)
-option(BPC_BUILD_TESTS "Build the GoogleTest binaries" ON)
-option(BPC_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+# bpc as the top-level project (a clone built on its own) or as a subproject (add_subdirectory, FetchContent):
+# only the top-level build gets bpc's default build type, tests and benchmarks.
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
+  set(BPC_TOP_LEVEL ON)
+else()
+  set(BPC_TOP_LEVEL OFF)
+endif()
 
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+# ---- options -------------------------------------------------------------------------------------------
+option(BPC_NATIVE "Compile bpc's own code with -march=native (never passed to consumers)" ON)
+option(BPC_BUILD_TESTS "Build the GoogleTest binaries and register the ctests" ${BPC_TOP_LEVEL})
+option(BPC_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ${BPC_TOP_LEVEL})
+option(BPC_BUILD_TOOLS "Build the bpc command-line program (tools/cli)" ${BPC_TOP_LEVEL})
+option(BPC_BUILD_EXAMPLES "Build the C example programs (examples/)" ${BPC_TOP_LEVEL})
+option(BPC_INSTALL "Generate install rules (library, headers, CMake and pkg-config files, CLI, model)" ${BPC_TOP_LEVEL})
+option(BUILD_SHARED_LIBS "Build libbpc as a shared library (exports the C API only)" OFF)
+
+if(BPC_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
-set(CMAKE_CXX_STANDARD 17)
-set(CMAKE_CXX_STANDARD_REQUIRED ON)
-set(CMAKE_CXX_EXTENSIONS OFF)
-set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(BPC_TOP_LEVEL)
+  set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+endif()
+
+include(GNUInstallDirs)
 
 # ---- dependencies (Debian packages, see scripts/setup.sh) ------------------------------------------------
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -21,46 +34,88 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
-# ---- the library: public headers (include/) + a static library for src/*.cpp when there is any ------------
+# ---- the header-only C++ modules (include/bpc/**.hpp): bpc::headers -------------------------------------
+# What a C++ translation unit that includes bpc's C++ headers needs: C++17, Eigen, GLM, nlohmann-json, zlib,
+# OpenMP and EIGEN_STACK_ALLOCATION_LIMIT. Installed and exported as bpc::headers; C API users never need it.
 add_library(bpc_headers INTERFACE)
+set_target_properties(bpc_headers PROPERTIES EXPORT_NAME headers)
 target_include_directories(bpc_headers INTERFACE
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(bpc_headers INTERFACE Eigen3::Eigen glm::glm nlohmann_json::nlohmann_json ZLIB::ZLIB
   OpenMP::OpenMP_CXX)
 target_compile_features(bpc_headers INTERFACE cxx_std_17)
 # Eigen puts GEMM packing buffers on the stack up to this size (default 128 KiB, else malloc per product):
 # 4 MiB keeps single-threaded paper-size products allocation-free (the no-allocation-after-first-call
-# promise). Must be the same in every TU, hence here. Eigen's multi-threaded GEMM still allocates.
+# promise). Must be the same in every TU that instantiates bpc's Eigen code (the library's and those of a C++
+# consumer of the headers or of the static library's C++ API), hence on bpc::headers, not on bpc::bpc.
 target_compile_definitions(bpc_headers INTERFACE EIGEN_STACK_ALLOCATION_LIMIT=4194304)
-if(BPC_NATIVE)
-  target_compile_options(bpc_headers INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-march=native>)
-endif()
+add_library(bpc::headers ALIAS bpc_headers)
 
-# Warnings for bpc's own targets (not applied to consumers of the headers).
+# Build options of bpc's own targets only (library, CLI, tests, benchmarks); never exported or installed.
+add_library(bpc_native INTERFACE)
+if(BPC_NATIVE)
+  target_compile_options(bpc_native INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-march=native>)
+endif()
 add_library(bpc_warnings INTERFACE)
 target_compile_options(bpc_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-unknown-pragmas
   # gcc 12 false positives from AVX-512 intrinsics inlined through Eigen:
   $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 
+# ---- the library: bpc::bpc (src/*.cpp) -------------------------------------------------------------------
+# One set of objects (position-independent, hidden visibility: only BPC_API symbols are exported) makes
+#   bpc       libbpc.a or libbpc.so.0 (BUILD_SHARED_LIBS), installed and exported as bpc::bpc. Its interface
+#             is the include directory and, for the static archive, the link-only OpenMP and zlib: no compile
+#             options, no definitions (a C or C API user gets nothing else).
+#   bpc_cxx   what bpc's own C++ programs (CLI, tests, benchmarks) link: the library with its C++ API (a static
+#             archive of the same objects when bpc is shared) + bpc::headers + the native options.
 file(GLOB BPC_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-if(BPC_SOURCES)
-  add_library(bpc STATIC ${BPC_SOURCES})
-  target_link_libraries(bpc PUBLIC bpc_headers PRIVATE bpc_warnings)
-  target_include_directories(bpc PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+add_library(bpc_objects OBJECT ${BPC_SOURCES})
+set_target_properties(bpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
+  C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+target_link_libraries(bpc_objects PRIVATE bpc_headers bpc_native bpc_warnings)
+target_include_directories(bpc_objects PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_definitions(bpc_objects PRIVATE BPC_BUILDING_LIBRARY $<$<BOOL:${BUILD_SHARED_LIBS}>:BPC_SHARED>)
+# bpc::default_model_dirs(): the installed model relative to the installed library and programs.
+file(RELATIVE_PATH _bpc_rel_lib ${CMAKE_INSTALL_FULL_LIBDIR} ${CMAKE_INSTALL_FULL_DATADIR}/bpc/model)
+file(RELATIVE_PATH _bpc_rel_bin ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_DATADIR}/bpc/model)
+set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/pipeline.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+  BPC_MODEL_REL_FROM_LIB="${_bpc_rel_lib}" BPC_MODEL_REL_FROM_BIN="${_bpc_rel_bin}")
+
+add_library(bpc $<TARGET_OBJECTS:bpc_objects>)
+target_include_directories(bpc PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(bpc PRIVATE ZLIB::ZLIB OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+set_target_properties(bpc PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+  LINKER_LANGUAGE CXX EXPORT_NAME bpc)
+if(BUILD_SHARED_LIBS)
+  if(CMAKE_SYSTEM_NAME MATCHES "Linux|BSD|GNU")
+    # Export bpc_* only (the template instantiations of namespace std keep default visibility otherwise).
+    target_link_options(bpc PRIVATE "LINKER:--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bpc.map"
+      "LINKER:--exclude-libs,ALL" "LINKER:--no-undefined")
+    set_property(TARGET bpc APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmake/bpc.map)
+  endif()
+  # A consumer's BPC_API means "import from the shared library" (bpc.h; matters on Windows).
+  target_compile_definitions(bpc INTERFACE BPC_SHARED)
+  # The shared library hides the C++ API: bpc's C++ programs link the same objects as a static archive.
+  add_library(bpc_cxx STATIC $<TARGET_OBJECTS:bpc_objects>)
+  target_link_libraries(bpc_cxx PUBLIC bpc_headers bpc_native ${CMAKE_DL_LIBS})
 else()
-  add_library(bpc INTERFACE)
-  target_link_libraries(bpc INTERFACE bpc_headers)
+  add_library(bpc_cxx INTERFACE)
+  target_link_libraries(bpc_cxx INTERFACE bpc bpc_headers bpc_native)
 endif()
 add_library(bpc::bpc ALIAS bpc)
 
-# The bpc command-line program (tools/cli) once it has a CMakeLists.txt.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli/CMakeLists.txt)
+# The bpc command-line program (tools/cli).
+if(BPC_BUILD_TOOLS)
   add_subdirectory(tools/cli)
 endif()
 
 # ---- tests and benchmarks ---------------------------------------------------------------------------------
 set(BPC_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data CACHE PATH "Data directory the tests read (golden files)")
 if(BPC_BUILD_TESTS)
+  if(NOT BPC_BUILD_TOOLS)
+    message(FATAL_ERROR "bpc: BPC_BUILD_TESTS=ON needs BPC_BUILD_TOOLS=ON (the CLI tests run the bpc program)")
+  endif()
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
@@ -69,4 +124,6 @@ if(BPC_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(benchmarks)
 endif()
-add_subdirectory(examples)  # C examples of the C API (examples/generate_edit.c, also a ctest)
+if(BPC_BUILD_EXAMPLES OR BPC_BUILD_TESTS)
+  add_subdirectory(examples)  # C examples of the C API (examples/generate_edit.c, also a ctest)
+endif()

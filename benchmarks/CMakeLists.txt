@@ -1,7 +1,7 @@
 add_executable(bench_kernels bench_kernels.cpp)
-target_link_libraries(bench_kernels PRIVATE bpc bpc_warnings benchmark::benchmark)
+target_link_libraries(bench_kernels PRIVATE bpc_cxx bpc_warnings benchmark::benchmark)
 # The top-level build puts benchmark binaries in build/ (README: ./build/bench_kernels).
-set_target_properties(bench_kernels PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+set_target_properties(bench_kernels PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 add_executable(bench_aits bench_aits.cpp)  # AITS of the whole pipeline (docs/performance.md, scripts/bench_aits.sh)
-target_link_libraries(bench_aits PRIVATE bpc bpc_warnings)
-set_target_properties(bench_aits PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(bench_aits PRIVATE bpc_cxx bpc_warnings)
+set_target_properties(bench_aits PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -14,7 +14,7 @@ set(BPC_NN_TEST_SOURCES
 
 function(bpc_add_test_binary name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE bpc bpc_warnings GTest::gtest GTest::gtest_main GTest::gmock)
+  target_link_libraries(${name} PRIVATE bpc_cxx bpc_warnings GTest::gtest GTest::gtest_main GTest::gmock)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
@@ -32,9 +32,9 @@ execute_process(COMMAND ${BPC_PYTHON} -c "import torch, numpy" RESULT_VARIABLE B
 if(BPC_PY_STATUS EQUAL 0)
   add_test(NAME python_reference
            COMMAND ${BPC_PYTHON} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python
-           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(python_reference PROPERTIES
-                       ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/tools;OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1")
+                       ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/tools;OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1")
 else()
   message(STATUS "bpc: Python reference tests skipped (${BPC_PYTHON} lacks torch/numpy; scripts/setup.sh --python)")
 endif()

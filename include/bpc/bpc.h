@@ -1,6 +1,12 @@
 /* bpc/bpc.h - the C API of bpc: text-to-motion generation with body-part phase control (docs/api.md).
  *
- * A thin, stable wrapper over the C++ API (bpc/pipeline.hpp). C99; include it from C or C++.
+ * A thin, stable wrapper over the C++ API (bpc/pipeline.hpp). C89 to C11 (and C++); include it from C or C++.
+ *
+ * LINKING
+ *   Every function is BPC_API: exported from the shared library (libbpc.so, built with hidden visibility, so
+ *   the C API is all it exports), a plain declaration for the static libbpc.a (C++ inside: link with the C++
+ *   runtime, OpenMP and zlib; pkg-config --libs bpc / CMake bpc::bpc do that). Define BPC_SHARED when using
+ *   a shared bpc on Windows (CMake's bpc::bpc and bpc.pc define it for a shared bpc).
  *
  * OWNERSHIP
  *   - bpc_model_load() returns a model the caller frees with bpc_model_free(); bpc_context_create() returns a
@@ -33,6 +39,23 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* BPC_API: the visibility / linkage of the C API (see LINKING). */
+#ifndef BPC_API
+#if defined(_WIN32) || defined(__CYGWIN__)
+#if defined(BPC_SHARED) && defined(BPC_BUILDING_LIBRARY)
+#define BPC_API __declspec(dllexport)
+#elif defined(BPC_SHARED)
+#define BPC_API __declspec(dllimport)
+#else
+#define BPC_API
+#endif
+#elif defined(__GNUC__) && __GNUC__ >= 4
+#define BPC_API __attribute__((visibility("default")))
+#else
+#define BPC_API
+#endif
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -55,11 +78,11 @@ typedef enum bpc_status {
 } bpc_status;
 
 /* "0.1.0" */
-const char* bpc_version(void);
+BPC_API const char* bpc_version(void);
 /* Message of the last failed call on this thread ("" when none). Valid until the next failing call. */
-const char* bpc_last_error(void);
+BPC_API const char* bpc_last_error(void);
 /* Short name of a status ("BPC_OK", "BPC_ERR_INVALID_ARGUMENT", ...). */
-const char* bpc_status_name(bpc_status s);
+BPC_API const char* bpc_status_name(bpc_status s);
 
 /* ---- model and context -------------------------------------------------------------------------------- */
 typedef struct bpc_model bpc_model;
@@ -67,8 +90,8 @@ typedef struct bpc_context bpc_context;
 
 /* Loads an exported model directory (model.json + one .npz per component, motion_stats.npz, skeleton.json),
  * verifying the format version and every file's SHA-256. *out is set to NULL on failure. */
-bpc_status bpc_model_load(const char* dir, bpc_model** out);
-void bpc_model_free(bpc_model* model); /* NULL is a no-op */
+BPC_API bpc_status bpc_model_load(const char* dir, bpc_model** out);
+BPC_API void bpc_model_free(bpc_model* model); /* NULL is a no-op */
 
 typedef struct bpc_model_info {
   const char* name;        /* model.json "name" (owned by the model) */
@@ -88,11 +111,11 @@ typedef struct bpc_model_info {
   int manifold_width;                         /* 2 P K (+ P K) */
   int n_components;
 } bpc_model_info;
-bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info);
+BPC_API bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info);
 
 /* One context per thread; preallocates its scratch on first use. */
-bpc_status bpc_context_create(const bpc_model* model, bpc_context** out);
-void bpc_context_free(bpc_context* ctx); /* NULL is a no-op */
+BPC_API bpc_status bpc_context_create(const bpc_model* model, bpc_context** out);
+BPC_API void bpc_context_free(bpc_context* ctx); /* NULL is a no-op */
 
 /* ---- phase parameters and edits ----------------------------------------------------------------------- */
 /* Phase parameters of one clip in caller-owned buffers; each of A, F, S, B holds n_frames * n_parts *
@@ -106,7 +129,7 @@ typedef struct bpc_phase {
 } bpc_phase;
 
 /* Floats per parameter (A, F, S or B) of a clip of n_frames frames: n_frames * parts * channels (0 on error). */
-size_t bpc_phase_size(const bpc_model* model, int n_frames);
+BPC_API size_t bpc_phase_size(const bpc_model* model, int n_frames);
 
 /* One edit as a struct (the same as an edit string "part.K[.channel](*=|+=)value[@start:end[:blend]]"). */
 typedef struct bpc_edit {
@@ -123,12 +146,12 @@ typedef struct bpc_edit {
  * first, then edit structs (`edit_structs`, n_structs). Writes the edited parameters to `out_params`
  * (nullable; its buffers as for bpc_extract_phase) and the phase manifold to `manifold` (nullable;
  * n_frames * manifold_width floats, capacity `manifold_capacity`). */
-bpc_status bpc_apply_edits(const bpc_model* model, const bpc_phase* params, const char* const* edits, int n_edits,
-                           const bpc_edit* edit_structs, int n_structs, bpc_phase* out_params, float* manifold,
-                           size_t manifold_capacity);
+BPC_API bpc_status bpc_apply_edits(const bpc_model* model, const bpc_phase* params, const char* const* edits,
+                                   int n_edits, const bpc_edit* edit_structs, int n_structs, bpc_phase* out_params,
+                                   float* manifold, size_t manifold_capacity);
 
 /* The phase manifold of `params` (no edits): n_frames * manifold_width floats. */
-bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* params, float* manifold, size_t capacity);
+BPC_API bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* params, float* manifold, size_t capacity);
 
 /* ---- generation --------------------------------------------------------------------------------------- */
 typedef enum bpc_sampler { BPC_SAMPLER_LCM = 0, BPC_SAMPLER_DDIM = 1, BPC_SAMPLER_FLOW = 2 } bpc_sampler;
@@ -156,13 +179,13 @@ typedef struct bpc_generate_params {
 } bpc_generate_params;
 
 /* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control. */
-bpc_generate_params bpc_generate_default_params(void);
+BPC_API bpc_generate_params bpc_generate_default_params(void);
 
 /* Generates a motion into the context (replacing its last motion). */
-bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params);
+BPC_API bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params);
 
 /* Text embedding of `text` into out[text_dim]. */
-bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capacity);
+BPC_API bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capacity);
 
 /* ---- outputs of the last motion ----------------------------------------------------------------------- */
 typedef enum bpc_output {
@@ -172,22 +195,22 @@ typedef enum bpc_output {
   BPC_OUTPUT_ROTATIONS = 3      /* [T, J, 4] local rotations, quaternions w x y z */
 } bpc_output;
 
-int bpc_motion_frames(const bpc_context* ctx);                     /* T of the last motion, 0 when none */
-size_t bpc_output_size(const bpc_context* ctx, bpc_output which);  /* floats; 0 when no motion */
-bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity);
+BPC_API int bpc_motion_frames(const bpc_context* ctx);                     /* T of the last motion, 0 when none */
+BPC_API size_t bpc_output_size(const bpc_context* ctx, bpc_output which);  /* floats; 0 when no motion */
+BPC_API bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity);
 
 /* Writes the last motion as BVH / bpc-motion JSON. */
-bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path);
-bpc_status bpc_write_json(const bpc_context* ctx, const char* path);
+BPC_API bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path);
+BPC_API bpc_status bpc_write_json(const bpc_context* ctx, const char* path);
 
 /* Phase parameters of features [n_frames, D] (normalised when `normalised` != 0, else normalised with the
  * model's statistics first), or of the context's last motion when features is NULL (n_frames ignored).
  * out->A..B must each hold bpc_phase_size(model, T) floats. */
-bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, int n_frames, int normalised, bpc_phase* out);
+BPC_API bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, int n_frames, int normalised, bpc_phase* out);
 
 /* A reference motion from a BVH file: unnormalised features [T, D] at the model's fps (T = BVH frames at the
  * model's fps - 1). With out == NULL only *n_frames is set (size query). */
-bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float* out, size_t capacity, int* n_frames);
+BPC_API bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float* out, size_t capacity, int* n_frames);
 
 #ifdef __cplusplus
 }
