@@ -127,3 +127,8 @@ endif()
 if(BPC_BUILD_EXAMPLES OR BPC_BUILD_TESTS)
   add_subdirectory(examples)  # C examples of the C API (examples/generate_edit.c, also a ctest)
 endif()
+
+# ---- install and export (docs/install.md) -----------------------------------------------------------------
+if(BPC_INSTALL)
+  include(cmake/install.cmake)
+endif()
