@@ -5,7 +5,10 @@
 // features 2e-5 (6-decimal text, float32 features, re-integrated root).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <cstdio>
 #include <fstream>
 #include <functional>
@@ -355,4 +358,140 @@ TEST(Skeleton, JsonOutput) {
   Motion bad = m;
   bad.positions.pop_back();
   EXPECT_THROW(motion_to_json(bad, s), Error);
+}
+
+// BVH units and end sites: --units m divides every length by 100; leaf joints end in non-zero End Sites.
+TEST(Skeleton, BvhMetresAndEndSites) {
+  const Skeleton& s = skeleton();
+  Motion m = features_to_motion(mat2(gold().at("features")), s);
+  BvhWriteOptions cm, metres;
+  metres.metres = true;
+  const Bvh a = parse_bvh(motion_to_bvh(m, s, cm), "cm.bvh"), b = parse_bvh(motion_to_bvh(m, s, metres), "m.bvh");
+  ASSERT_EQ(a.joints.size(), b.joints.size());
+  for (size_t j = 0; j < a.joints.size(); ++j)
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(a.joints[j].offset[c], 100.0 * b.joints[j].offset[c], 1e-3);
+  for (int t = 0; t < a.n_frames; ++t)  // root position channels of Hips (columns 6..8)
+    for (int c = 6; c < 9; ++c)
+      EXPECT_NEAR(a.motion[static_cast<size_t>(t) * a.n_channels + c], 100.0 * b.motion[static_cast<size_t>(t) * b.n_channels + c], 1e-3);
+  // every End Site OFFSET is non-zero (no zero-length bones in importers), one per leaf joint
+  const std::vector<std::string> lines = split_lines(motion_to_bvh(m, s));
+  int ends = 0;
+  for (size_t i = 0; i + 2 < lines.size(); ++i)
+    if (lines[i].find("End Site") != std::string::npos) {
+      ++ends;
+      std::istringstream is(lines[i + 2]);
+      std::string key;
+      double x, y, z;
+      is >> key >> x >> y >> z;
+      EXPECT_EQ(key, "OFFSET");
+      EXPECT_GE(std::sqrt(x * x + y * y + z * z), 5.0 - 1e-6) << lines[i - 3];  // >= 5 cm
+    }
+  int leaves = 0;
+  for (int j = 0; j < s.n_joints(); ++j)
+    if (std::find(s.parents.begin(), s.parents.end(), j) == s.parents.end()) ++leaves;
+  EXPECT_EQ(ends, leaves);
+}
+
+namespace {
+// The binary buffer of a .gltf with an embedded data: URI.
+std::vector<unsigned char> gltf_buffer(const nlohmann::json& g) {
+  const std::string uri = g["buffers"][0]["uri"];
+  const std::string prefix = "data:application/octet-stream;base64,";
+  EXPECT_EQ(uri.compare(0, prefix.size(), prefix), 0);
+  std::vector<unsigned char> out;
+  int val = 0, bits = -8;
+  for (size_t i = prefix.size(); i < uri.size() && uri[i] != '='; ++i) {
+    const char c = uri[i];
+    const int d = c >= 'A' && c <= 'Z' ? c - 'A' : c >= 'a' && c <= 'z' ? c - 'a' + 26 : c >= '0' && c <= '9' ? c - '0' + 52 : c == '+' ? 62 : 63;
+    val = (val << 6) | d;
+    bits += 6;
+    if (bits >= 0) {
+      out.push_back(static_cast<unsigned char>((val >> bits) & 0xff));
+      bits -= 8;
+    }
+  }
+  return out;
+}
+std::vector<float> gltf_floats(const nlohmann::json& g, const std::vector<unsigned char>& buf, int accessor) {
+  const auto& a = g["accessors"][accessor];
+  const auto& v = g["bufferViews"][a["bufferView"].get<int>()];
+  EXPECT_EQ(a["componentType"], 5126);
+  std::vector<float> out(v["byteLength"].get<size_t>() / 4);
+  std::memcpy(out.data(), buf.data() + v["byteOffset"].get<size_t>(), out.size() * 4);
+  return out;
+}
+}  // namespace
+
+// glTF: skin over the 21 joints, one animation of T keyframes; the node transforms at frame t give FK.
+TEST(Skeleton, GltfSkinAnimationAndFk) {
+  const Skeleton& s = skeleton();
+  const Motion m = features_to_motion(mat2(gold().at("features")), s);
+  const int J = s.n_joints(), T = m.n_frames;
+  const nlohmann::json g = nlohmann::json::parse(motion_to_gltf(m, s));
+  EXPECT_EQ(g["asset"]["version"], "2.0");
+  ASSERT_EQ(g["nodes"].size(), static_cast<size_t>(J + 1));  // joints + the mesh node
+  for (int j = 0; j < J; ++j) EXPECT_EQ(g["nodes"][j]["name"], s.names[j]);
+  ASSERT_EQ(g["skins"][0]["joints"].size(), static_cast<size_t>(J));
+  const auto& anim = g["animations"][0];
+  ASSERT_EQ(anim["channels"].size(), static_cast<size_t>(J + 1));  // root translation + J rotations
+  const std::vector<unsigned char> buf = gltf_buffer(g);
+  EXPECT_EQ(buf.size(), g["buffers"][0]["byteLength"].get<size_t>());
+  const std::vector<float> times = gltf_floats(g, buf, anim["samplers"][0]["input"]);
+  ASSERT_EQ(times.size(), static_cast<size_t>(T));
+  EXPECT_NEAR(times[T - 1], (T - 1) / 20.0, 1e-6);
+  // rotations and root translation per node
+  std::vector<std::vector<float>> rot(J), tr;
+  for (const auto& c : anim["channels"]) {
+    const int node = c["target"]["node"], sampler = c["sampler"];
+    const std::vector<float> out = gltf_floats(g, buf, anim["samplers"][sampler]["output"]);
+    if (c["target"]["path"] == "translation") {
+      EXPECT_EQ(node, 0);
+      tr.push_back(out);
+    } else {
+      rot[node] = out;
+    }
+  }
+  ASSERT_EQ(tr.size(), 1u);
+  // FK through the glTF transforms = skel::fk of the motion's rotations and offsets
+  std::vector<glm::dvec3> root(T);
+  for (int t = 0; t < T; ++t) root[t] = m.pos(t, 0);
+  const std::vector<glm::dvec3> ref = fk(s.parents, root, m.rotations, m.offsets);
+  double err = 0;
+  for (int t = 0; t < T; ++t) {
+    std::vector<glm::dmat3> G(J);
+    std::vector<glm::dvec3> P(J);
+    for (int j = 0; j < J; ++j) {
+      const float* q = rot[j].data() + 4 * t;
+      EXPECT_NEAR(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0, 1e-5);
+      const glm::dmat3 R = quat_to_mat(glm::dquat(q[3], q[0], q[1], q[2]));
+      const auto& nt = g["nodes"][j]["translation"];
+      const glm::dvec3 off(nt[0].get<double>(), nt[1].get<double>(), nt[2].get<double>());
+      if (s.parents[j] < 0) {
+        P[j] = glm::dvec3(tr[0][3 * t], tr[0][3 * t + 1], tr[0][3 * t + 2]);
+        G[j] = R;
+      } else {
+        P[j] = P[s.parents[j]] + G[s.parents[j]] * off;
+        G[j] = G[s.parents[j]] * R;
+      }
+      err = std::max(err, glm::length(P[j] - ref[static_cast<size_t>(t) * J + j]));
+    }
+  }
+  EXPECT_LE(err, 1e-4);
+  // GLB: header, the JSON chunk, the BIN chunk
+  GltfWriteOptions bin;
+  bin.binary = true;
+  const std::string glb = motion_to_gltf(m, s, bin);
+  ASSERT_GE(glb.size(), 28u);
+  EXPECT_EQ(glb.substr(0, 4), "glTF");
+  std::uint32_t len = 0, json_len = 0;
+  std::memcpy(&len, glb.data() + 8, 4);
+  std::memcpy(&json_len, glb.data() + 12, 4);
+  EXPECT_EQ(len, glb.size());
+  EXPECT_EQ(glb.substr(16, 4), "JSON");
+  const nlohmann::json gj = nlohmann::json::parse(glb.substr(20, json_len));
+  EXPECT_FALSE(gj["buffers"][0].contains("uri"));
+  EXPECT_EQ(glb.substr(20 + json_len + 4, 3), std::string("BIN"));
+  Motion bad = m;
+  bad.rotations.pop_back();
+  EXPECT_THROW(motion_to_gltf(bad, s), Error);
 }

@@ -19,7 +19,10 @@
 // the source data and read back through the same conversion: joint_Root static at the origin (6 channels, all
 // zero), Hips with 6 channels (Xposition Yposition Zposition Zrotation Xrotation Yrotation), every other joint
 // 3 rotation channels (Zrotation Xrotation Yrotation) - or 6 channels like the source files with
-// BvhWriteOptions::all_position_channels. ZXY Euler degrees, centimetres, Frame Time = 1 / fps.
+// BvhWriteOptions::all_position_channels. ZXY Euler degrees, centimetres (BvhWriteOptions::metres: metres, for
+// tools that take BVH in metres; the reader above expects centimetres), Frame Time = 1 / fps. Every leaf
+// joint (Head, Hands, Toes) ends in an End Site half its own bone's length (at least 5 cm) further along that
+// bone, so that importers make no zero-length bones; readers ignore End Site offsets.
 #pragma once
 
 #include <glm/glm.hpp>
@@ -379,6 +382,7 @@ inline Mat bvh_to_features(const std::string& path, const Skeleton& s) {
 struct BvhWriteOptions {
   bool all_position_channels = false;  ///< 6 channels on every joint (as the Bandai source files) instead of 3
   int decimals = 6;                    ///< digits after the decimal point of every value
+  bool metres = false;                 ///< offsets and root positions in metres instead of centimetres
 };
 
 namespace detail {
@@ -405,8 +409,16 @@ inline std::string motion_to_bvh(const Motion& m, const Skeleton& s, const BvhWr
   std::vector<int> order;
   const char* six = "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation";
   const char* three = "CHANNELS 3 Zrotation Xrotation Yrotation";
+  const double unit = opt.metres ? 1.0 : 100.0;
   auto offset_of = [&](int j) -> glm::dvec3 {
-    return j == 0 ? s.offsets[0] * 100.0 : glm::transpose(A[s.parents[j]]) * m.offsets[j] * 100.0;
+    return j == 0 ? s.offsets[0] * unit : glm::transpose(A[s.parents[j]]) * m.offsets[j] * unit;
+  };
+  // End Site of a leaf joint j, in its own (Bandai) frame: along its bone, half its length, >= 5 cm.
+  auto end_site_of = [&](int j) -> glm::dvec3 {
+    const glm::dvec3 o = m.offsets[j];
+    const double len = std::sqrt(glm::dot(o, o));
+    const glm::dvec3 dir = len > 1e-9 ? o / len : glm::dvec3(0, 1, 0);
+    return glm::transpose(A[j]) * dir * std::max(0.5 * len, 0.05) * unit;
   };
   auto emit = [&](auto&& self, int j, int depth) -> void {
     order.push_back(j);
@@ -419,7 +431,15 @@ inline std::string motion_to_bvh(const Motion& m, const Skeleton& s, const BvhWr
     }
     out += "\n" + ind + "  " + ((j == 0 || opt.all_position_channels) ? six : three) + "\n";
     for (int c : children[j]) self(self, c, depth + 1);
-    if (children[j].empty()) out += ind + "  End Site\n" + ind + "  {\n" + ind + "    OFFSET 0 0 0\n" + ind + "  }\n";
+    if (children[j].empty()) {
+      out += ind + "  End Site\n" + ind + "  {\n" + ind + "    OFFSET ";
+      const glm::dvec3 e = end_site_of(j);
+      for (int a = 0; a < 3; ++a) {
+        if (a) out += ' ';
+        detail::put_num(out, e[a], opt.decimals);
+      }
+      out += "\n" + ind + "  }\n";
+    }
     out += ind + "}\n";
   };
   emit(emit, 0, 1);
@@ -435,7 +455,7 @@ inline std::string motion_to_bvh(const Motion& m, const Skeleton& s, const BvhWr
     for (int j : order) {
       const glm::dmat3 rb = j == 0 ? m.rot(t, 0) * A[0] : glm::transpose(A[s.parents[j]]) * m.rot(t, j) * A[j];
       if (j == 0 || opt.all_position_channels) {
-        const glm::dvec3 p = j == 0 ? m.pos(t, 0) * 100.0 : offset_of(j);
+        const glm::dvec3 p = j == 0 ? m.pos(t, 0) * unit : offset_of(j);
         for (int a = 0; a < 3; ++a) {
           out += ' ';
           detail::put_num(out, p[a], opt.decimals);
