@@ -3,13 +3,23 @@
 // Compiled once: this is the only translation unit that instantiates the model components for the pipeline.
 #include "bpc/pipeline.hpp"
 
+#include <omp.h>
+
+#include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
+
+#if defined(__unix__) || defined(__APPLE__)
+#include <dlfcn.h>
+#endif
 
 #include "bpc/core/config.hpp"
 #include "bpc/core/npz.hpp"
@@ -21,6 +31,61 @@
 namespace bpc {
 
 const char* version() { return "0.1.0"; }
+
+#ifndef BPC_MODEL_REL_FROM_LIB
+#define BPC_MODEL_REL_FROM_LIB "../share/bpc/model"
+#endif
+#ifndef BPC_MODEL_REL_FROM_BIN
+#define BPC_MODEL_REL_FROM_BIN "../share/bpc/model"
+#endif
+
+namespace {
+// $BPC_MODEL_DIR, else $BPC_MODEL; nullptr when neither is set to a non-empty value.
+const char* env_model_dir() {
+  for (const char* var : {"BPC_MODEL_DIR", "BPC_MODEL"})
+    if (const char* env = std::getenv(var); env && *env) return env;
+  return nullptr;
+}
+}  // namespace
+
+std::vector<std::string> default_model_dirs(const std::string& fallback) {
+  namespace fs = std::filesystem;
+  if (const char* env = env_model_dir()) return {env};
+  std::vector<std::string> dirs;
+  auto add = [&](const fs::path& p) {
+    std::error_code ec;
+    const std::string d = fs::weakly_canonical(p, ec).string();
+    if (!d.empty() && std::find(dirs.begin(), dirs.end(), d) == dirs.end()) dirs.push_back(d);
+  };
+  std::error_code ec;
+#if defined(__unix__) || defined(__APPLE__)
+  Dl_info info;  // the module that contains this function: libbpc.so, or the program linking libbpc.a
+  if (dladdr(reinterpret_cast<void*>(&env_model_dir), &info) && info.dli_fname && *info.dli_fname) {
+    const fs::path module = fs::absolute(info.dli_fname, ec);
+    if (!ec) {
+      add(module.parent_path() / BPC_MODEL_REL_FROM_LIB);
+      add(module.parent_path() / BPC_MODEL_REL_FROM_BIN);
+    }
+  }
+#endif
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) add(exe.parent_path() / BPC_MODEL_REL_FROM_BIN);
+  if (!fallback.empty()) add(fallback);
+  return dirs;
+}
+
+std::string default_model_dir(const std::string& fallback) {
+  const std::vector<std::string> dirs = default_model_dirs(fallback);
+  if (env_model_dir()) return dirs[0];  // an explicit choice: Model::load reports what is wrong with it
+  std::string tried;
+  for (const auto& d : dirs) {
+    std::error_code ec;
+    if (std::filesystem::exists(d + "/model.json", ec)) return d;
+    tried += (tried.empty() ? "" : ", ") + d;
+  }
+  fail("no default model: none of the default model directories holds a model.json (tried ", tried,
+       "); pass a model directory or set BPC_MODEL_DIR to an exported model directory");
+}
 
 namespace detail {
 
@@ -144,7 +209,27 @@ struct ContextImpl {
   Mat emb, zero, z, control;
   Motion last;
   bool has_last = false;
+  int threads = 0;      // 0 = the OpenMP default
+  ProgressFn progress;  // empty = none
   explicit ContextImpl(const Model& m) : model(m) {}
+};
+
+// Sets the calling thread's OpenMP thread count to a context's setting for one call (0: unchanged) and
+// restores it afterwards, also when the call throws.
+class ThreadScope {
+ public:
+  explicit ThreadScope(int n) : prev_(omp_get_max_threads()), set_(n > 0) {
+    if (set_) omp_set_num_threads(n);
+  }
+  ~ThreadScope() {
+    if (set_) omp_set_num_threads(prev_);
+  }
+  ThreadScope(const ThreadScope&) = delete;
+  ThreadScope& operator=(const ThreadScope&) = delete;
+
+ private:
+  int prev_;
+  bool set_;
 };
 
 }  // namespace detail
@@ -363,6 +448,13 @@ const phase::BodyParts& Model::body_parts() const { return phase::BodyParts::sta
 const RowVec& Model::feature_mean() const { return impl_->mean; }
 const RowVec& Model::feature_std() const { return impl_->std_; }
 
+std::vector<int> Model::lcm_step_counts() const {
+  std::vector<int> out;
+  for (const auto& kv : impl_->lcm_ts) out.push_back(kv.first);
+  return out;
+}
+int Model::train_steps() const { return impl_->schedule.num_train_steps(); }
+
 int Model::steps_for(const GenerateParams& p) const {
   if (p.steps != 0) return p.steps;
   const auto& d = impl_->defaults;
@@ -442,9 +534,23 @@ void Model::kinematics(Motion& m) const {
     }
 }
 
-std::string Model::to_bvh(const Motion& m) const {
+std::vector<std::string> Model::unknown_words(const std::string& text) const {
+  return impl_->vocab.encode(text, max_words()).unknown;
+}
+
+std::string Model::to_bvh(const Motion& m) const { return to_bvh(m, false); }
+std::string Model::to_bvh(const Motion& m, bool metres) const {
   BPC_CHECK(m.features.rows() >= 1, "BVH output: empty motion");
-  return skel::motion_to_bvh(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton);
+  skel::BvhWriteOptions opt;
+  opt.metres = metres;
+  return skel::motion_to_bvh(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton, opt);
+}
+std::string Model::to_gltf(const Motion& m, bool binary) const {
+  BPC_CHECK(m.features.rows() >= 1, "glTF output: empty motion");
+  skel::GltfWriteOptions opt;
+  opt.binary = binary;
+  opt.generator = std::string("bpc ") + version();
+  return skel::motion_to_gltf(skel::features_to_motion(m.features, impl_->skeleton), impl_->skeleton, opt);
 }
 std::string Model::to_json(const Motion& m, int indent) const {
   BPC_CHECK(m.features.rows() >= 1, "JSON output: empty motion");
@@ -459,7 +565,15 @@ void write_text(const std::string& path, const std::string& text, const char* wh
   BPC_CHECK(f.good(), what, ": error writing '", path, "'");
 }
 }  // namespace
-void Model::write_bvh(const std::string& path, const Motion& m) const { write_text(path, to_bvh(m), "BVH output"); }
+void Model::write_bvh(const std::string& path, const Motion& m) const { write_bvh(path, m, false); }
+void Model::write_bvh(const std::string& path, const Motion& m, bool metres) const {
+  write_text(path, to_bvh(m, metres), "BVH output");
+}
+void Model::write_gltf(const std::string& path, const Motion& m) const {
+  const skel::GltfFile kind = skel::gltf_file_kind(path);
+  BPC_CHECK(kind != skel::GltfFile::None, "glTF output: '", path, "' must end in .gltf or .glb");
+  write_text(path, to_gltf(m, kind == skel::GltfFile::Glb), "glTF output");
+}
 void Model::write_json(const std::string& path, const Motion& m, int indent) const {
   write_text(path, to_json(m, indent), "JSON output");
 }
@@ -491,7 +605,7 @@ void Model::validate(const GenerateParams& p) const {
                 m.schedule.num_train_steps(), "], got ", steps);
       break;
     case SamplerKind::Flow:
-      BPC_CHECK(steps >= 1 && steps <= 10000, "flow: steps must be in [1, 10000], got ", steps);
+      BPC_CHECK(steps >= 1 && steps <= kMaxFlowSteps, "flow: steps must be in [1, ", kMaxFlowSteps, "], got ", steps);
       break;
   }
   BPC_CHECK(std::isfinite(guidance_for(p)), "guidance must be finite, got ", guidance_for(p));
@@ -528,11 +642,18 @@ Context::Context(Context&&) noexcept = default;
 Context& Context::operator=(Context&&) noexcept = default;
 
 const Model& Context::model() const { return impl_->model; }
+void Context::set_threads(int n) {
+  BPC_CHECK(n >= 0, "set_threads: ", n, " threads (use 0 for the OpenMP default)");
+  impl_->threads = n;
+}
+int Context::threads() const { return impl_->threads; }
+void Context::set_progress(ProgressFn fn) { impl_->progress = std::move(fn); }
 const Motion& Context::last() const { return impl_->last; }
 bool Context::has_last() const { return impl_->has_last; }
 
 Mat Context::embed(const std::string& text, std::vector<std::string>* unknown) {
   const ModelImpl& m = *impl_->model.impl_;
+  const detail::ThreadScope threads(impl_->threads);
   Mat emb;
   auto u = m.text.embed(m.vocab, text, emb, impl_->te);
   if (unknown) *unknown = std::move(u);
@@ -544,6 +665,7 @@ const Motion& Context::generate_features(const GenerateParams& p) {
   const Model& model = c.model;
   const ModelImpl& m = *model.impl_;
   model.validate(p);  // a failed generation before decoding keeps the previous motion
+  const detail::ThreadScope threads(c.threads);
   const int td = model.text_dim(), n = model.n_latent(), ld = model.latent_dim();
   if (p.embedding.size() != 0) {
     c.emb.resize(1, td);
@@ -567,7 +689,14 @@ const Motion& Context::generate_features(const GenerateParams& p) {
   const bool flow = p.sampler == SamplerKind::Flow;
   const std::optional<double> w = p.sampler == SamplerKind::LCM ? std::optional<double>(guidance) : std::nullopt;
 
+  int step = 0;  // conditional evaluations so far: one per sampler step
+  auto report = [&](int done) {
+    if (c.progress && !c.progress(done, steps))
+      throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(done) + " of " +
+                      std::to_string(steps));
+  };
   auto predict = [&](const Mat& z, double t, bool conditional, Mat& out) {
+    if (conditional) report(step++);
     const Mat& emb = conditional ? c.emb : c.zero;
     const double tv = flow ? m.flow_scale * t : t;
     const std::vector<Mat>* res = nullptr;
@@ -588,6 +717,7 @@ const Motion& Context::generate_features(const GenerateParams& p) {
       flow_sample(predict, c.z, steps, guidance, &c.ss);
       break;
   }
+  report(steps);  // the last chance to cancel: the previous motion is still intact
   m.vae.denormalise_latent_(c.z);
   c.has_last = false;
   m.vae.decode(c.z, p.n_frames, c.last.features_norm, c.vae);
@@ -613,6 +743,7 @@ void Context::extract_phase(const MatRef& features_norm, phase::PhaseParams& out
   BPC_CHECK(features_norm.cols() == impl_->model.n_features(), "extract_phase: features have ", features_norm.cols(),
             " columns, the model ", impl_->model.n_features());
   BPC_CHECK(features_norm.allFinite(), "extract_phase: the features contain NaN or infinity");
+  const detail::ThreadScope threads(impl_->threads);
   m.extractor->extract(features_norm, out, impl_->pe);
 }
 phase::PhaseParams Context::extract_phase(const MatRef& features_norm) {
