@@ -5,11 +5,13 @@
 #include <cmath>
 #include <cstring>
 #include <exception>
+#include <mutex>
 #include <new>
 #include <string>
 #include <vector>
 
 #include "bpc/pipeline.hpp"
+#include "bpc/skeleton/gltf.hpp"
 
 struct bpc_model {
   bpc::Model model;
@@ -24,8 +26,30 @@ namespace {
 
 thread_local std::string g_error;
 
+// The process-wide log callback (bpc_set_log_callback).
+std::mutex g_log_mutex;
+bpc_log_fn g_log_fn = nullptr;
+void* g_log_user = nullptr;
+
+void log_message(bpc_log_level level, const std::string& msg) {
+  bpc_log_fn fn;
+  void* user;
+  {
+    std::lock_guard<std::mutex> lock(g_log_mutex);
+    fn = g_log_fn;
+    user = g_log_user;
+  }
+  if (fn) fn(level, msg.c_str(), user);
+}
+
+bool logging() {
+  std::lock_guard<std::mutex> lock(g_log_mutex);
+  return g_log_fn != nullptr;
+}
+
 bpc_status set_error(bpc_status s, const std::string& msg) {
   g_error = msg;
+  log_message(BPC_LOG_ERROR, msg);
   return s;
 }
 
@@ -34,6 +58,8 @@ template <class F>
 bpc_status guarded(bpc_status on_error, F&& f) {
   try {
     return f();
+  } catch (const bpc::Cancelled& e) {
+    return set_error(BPC_ERR_CANCELLED, e.what());
   } catch (const bpc::Error& e) {
     return set_error(on_error, e.what());
   } catch (const std::bad_alloc&) {
@@ -116,6 +142,28 @@ std::vector<bpc::phase::PhaseEdit> edits_from_c(const bpc::Model& m, const char*
   return out;
 }
 
+// Engine hooks' logging: a model loaded (info), the unknown words of a generated prompt (warning).
+void log_loaded(const bpc_model& m) {
+  if (!logging()) return;
+  log_message(BPC_LOG_INFO, "loaded model '" + m.model.name() + "' from '" + m.model.dir() + "' (" +
+                                std::to_string(m.model.components().size()) + " components)");
+}
+void warn_unknown_words(const bpc::Model& m, const std::string& text) {
+  if (!logging()) return;
+  std::string list;
+  for (const auto& w : m.unknown_words(text)) list += (list.empty() ? "" : ", ") + w;
+  if (!list.empty()) log_message(BPC_LOG_WARNING, "unknown words generated as <unk>: " + list);
+}
+
+// Copies `s` with its NUL into out[capacity]; BPC_ERR_BUFFER_TOO_SMALL when it does not fit.
+bpc_status copy_string(const std::string& s, char* out, size_t capacity, const char* fn) {
+  if (capacity < s.size() + 1)
+    return set_error(BPC_ERR_BUFFER_TOO_SMALL, std::string(fn) + ": needs " + std::to_string(s.size() + 1) +
+                                                   " bytes, capacity is " + std::to_string(capacity));
+  std::memcpy(out, s.c_str(), s.size() + 1);
+  return BPC_OK;
+}
+
 size_t output_size(const bpc_context* ctx, bpc_output which) {
   if (!ctx || !ctx->ctx.has_last()) return 0;
   const auto& m = ctx->ctx.last();
@@ -148,6 +196,7 @@ const char* bpc_status_name(bpc_status s) {
     case BPC_ERR_NO_MOTION: return "BPC_ERR_NO_MOTION";
     case BPC_ERR_OUT_OF_MEMORY: return "BPC_ERR_OUT_OF_MEMORY";
     case BPC_ERR_INTERNAL: return "BPC_ERR_INTERNAL";
+    case BPC_ERR_CANCELLED: return "BPC_ERR_CANCELLED";
   }
   return "BPC_ERR_UNKNOWN";
 }
@@ -158,6 +207,7 @@ bpc_status bpc_model_load(const char* dir, bpc_model** out) {
   BPC_REQUIRE(dir, "bpc_model_load", "dir");
   return guarded(BPC_ERR_MODEL, [&] {
     *out = new bpc_model{bpc::Model::load(dir)};
+    log_loaded(**out);
     return BPC_OK;
   });
 }
@@ -317,6 +367,7 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.control.resize(0, 0);
     }
     ctx->ctx.generate(p);
+    if (!c.text_embedding) warn_unknown_words(m, p.text);
     return BPC_OK;
   });
 }
@@ -421,6 +472,103 @@ bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float
     std::memcpy(out, f.data(), sizeof(float) * static_cast<size_t>(f.size()));
     return BPC_OK;
   });
+}
+
+// ---- engine hooks ---------------------------------------------------------------------------------------
+
+bpc_status bpc_write_gltf(const bpc_context* ctx, const char* path) {
+  BPC_REQUIRE(ctx, "bpc_write_gltf", "ctx");
+  BPC_REQUIRE(path, "bpc_write_gltf", "path");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_gltf: no motion generated yet");
+  if (bpc::skel::gltf_file_kind(path) == bpc::skel::GltfFile::None)
+    return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_write_gltf: '") + path + "' must end in .gltf or .glb");
+  return guarded(BPC_ERR_IO, [&] {
+    ctx->owner->model.write_gltf(path, ctx->ctx.last());
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_write_bvh_units(const bpc_context* ctx, const char* path, int units_metres) {
+  BPC_REQUIRE(ctx, "bpc_write_bvh_units", "ctx");
+  BPC_REQUIRE(path, "bpc_write_bvh_units", "path");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_bvh_units: no motion generated yet");
+  return guarded(BPC_ERR_IO, [&] {
+    ctx->owner->model.write_bvh(path, ctx->ctx.last(), units_metres != 0);
+    return BPC_OK;
+  });
+}
+
+const char* bpc_model_joint_name(const bpc_model* model, int joint) {
+  if (!model || joint < 0 || joint >= model->model.n_joints()) return nullptr;
+  return model->model.skeleton().names[static_cast<size_t>(joint)].c_str();
+}
+
+bpc_status bpc_model_get_skeleton(const bpc_model* model, int* parents, size_t parents_capacity, float* offsets,
+                                  size_t offsets_capacity) {
+  BPC_REQUIRE(model, "bpc_model_get_skeleton", "model");
+  return guarded(BPC_ERR_INTERNAL, [&] {
+    const bpc::skel::Skeleton& s = model->model.skeleton();
+    const size_t J = static_cast<size_t>(s.n_joints());
+    if (parents && parents_capacity < J)
+      return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_model_get_skeleton: parents needs " + std::to_string(J) +
+                                                     " ints, capacity is " + std::to_string(parents_capacity));
+    if (offsets && offsets_capacity < 3 * J)
+      return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_model_get_skeleton: offsets needs " + std::to_string(3 * J) +
+                                                     " floats, capacity is " + std::to_string(offsets_capacity));
+    for (size_t j = 0; j < J; ++j) {
+      if (parents) parents[j] = s.parents[j];
+      if (offsets)
+        for (int c = 0; c < 3; ++c) offsets[3 * j + static_cast<size_t>(c)] = static_cast<float>(s.offsets[j][c]);
+    }
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_text_unknown_words(const bpc_model* model, const char* text, char* out, size_t capacity, int* n_words,
+                                  size_t* size) {
+  BPC_REQUIRE(model, "bpc_text_unknown_words", "model");
+  BPC_REQUIRE(text, "bpc_text_unknown_words", "text");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const std::vector<std::string> words = model->model.unknown_words(text);
+    std::string list;
+    for (const auto& w : words) list += (list.empty() ? "" : " ") + w;
+    if (n_words) *n_words = static_cast<int>(words.size());
+    if (size) *size = list.size() + 1;
+    return out ? copy_string(list, out, capacity, "bpc_text_unknown_words") : BPC_OK;
+  });
+}
+
+bpc_status bpc_context_set_threads(bpc_context* ctx, int n_threads) {
+  BPC_REQUIRE(ctx, "bpc_context_set_threads", "ctx");
+  if (n_threads < 0)
+    return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_context_set_threads: n_threads is " + std::to_string(n_threads) +
+                                                   " (0 = the OpenMP default, else >= 1)");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    ctx->ctx.set_threads(n_threads);
+    return BPC_OK;
+  });
+}
+
+bpc_status bpc_context_set_progress(bpc_context* ctx, bpc_progress_fn fn, void* user) {
+  BPC_REQUIRE(ctx, "bpc_context_set_progress", "ctx");
+  return guarded(BPC_ERR_INTERNAL, [&] {
+    if (!fn)
+      ctx->ctx.set_progress(nullptr);
+    else
+      ctx->ctx.set_progress([fn, user](int step, int total) { return fn(step, total, user) == 0; });
+    return BPC_OK;
+  });
+}
+
+void bpc_set_log_callback(bpc_log_fn fn, void* user) {
+  std::lock_guard<std::mutex> lock(g_log_mutex);
+  g_log_fn = fn;
+  g_log_user = user;
+}
+
+bpc_status bpc_default_model_dir(char* out, size_t capacity) {
+  BPC_REQUIRE(out, "bpc_default_model_dir", "out");
+  return guarded(BPC_ERR_MODEL, [&] { return copy_string(bpc::default_model_dir(), out, capacity, "bpc_default_model_dir"); });
 }
 
 }  // extern "C"

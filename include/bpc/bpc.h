@@ -74,7 +74,8 @@ typedef enum bpc_status {
   BPC_ERR_BUFFER_TOO_SMALL = 5, /* an output buffer's capacity is below the size query's answer */
   BPC_ERR_NO_MOTION = 6,        /* the context has not generated a motion yet */
   BPC_ERR_OUT_OF_MEMORY = 7,
-  BPC_ERR_INTERNAL = 8          /* any other failure (a bug: please report it with bpc_last_error()) */
+  BPC_ERR_INTERNAL = 8,         /* any other failure (a bug: please report it with bpc_last_error()) */
+  BPC_ERR_CANCELLED = 9         /* the progress callback stopped the generation (bpc_context_set_progress) */
 } bpc_status;
 
 /* "0.1.0" */
@@ -199,9 +200,17 @@ BPC_API int bpc_motion_frames(const bpc_context* ctx);                     /* T 
 BPC_API size_t bpc_output_size(const bpc_context* ctx, bpc_output which);  /* floats; 0 when no motion */
 BPC_API bpc_status bpc_get_output(const bpc_context* ctx, bpc_output which, float* out, size_t capacity);
 
-/* Writes the last motion as BVH / bpc-motion JSON. */
+/* Writes the last motion as BVH (centimetres) / bpc-motion JSON. */
 BPC_API bpc_status bpc_write_bvh(const bpc_context* ctx, const char* path);
 BPC_API bpc_status bpc_write_json(const bpc_context* ctx, const char* path);
+/* Writes the last motion as glTF 2.0: `path` ending in .gltf (JSON, buffer embedded) or .glb (binary); any
+ * other ending is BPC_ERR_INVALID_ARGUMENT. One node per joint (bpc_model_joint_name), a skin with inverse bind
+ * matrices, a small skinned stick-figure mesh, one animation (root translation + every joint's rotation, one
+ * keyframe per frame at the model's fps), metres, +Y up, facing +Z. */
+BPC_API bpc_status bpc_write_gltf(const bpc_context* ctx, const char* path);
+/* Writes the last motion as BVH with lengths in metres (units_metres != 0) or centimetres (0, as
+ * bpc_write_bvh; what bpc_load_bvh_features reads). */
+BPC_API bpc_status bpc_write_bvh_units(const bpc_context* ctx, const char* path, int units_metres);
 
 /* Phase parameters of features [n_frames, D] (normalised when `normalised` != 0, else normalised with the
  * model's statistics first), or of the context's last motion when features is NULL (n_frames ignored).
@@ -211,6 +220,52 @@ BPC_API bpc_status bpc_extract_phase(bpc_context* ctx, const float* features, in
 /* A reference motion from a BVH file: unnormalised features [T, D] at the model's fps (T = BVH frames at the
  * model's fps - 1). With out == NULL only *n_frames is set (size query). */
 BPC_API bpc_status bpc_load_bvh_features(const bpc_model* model, const char* path, float* out, size_t capacity, int* n_frames);
+
+/* ---- engine hooks ------------------------------------------------------------------------------------- */
+/* Skeleton of the model: joint j's name ("Hips", ...; owned by the model), NULL when j is outside
+ * [0, n_joints). Joint 0 is the root; parents come before their children. */
+BPC_API const char* bpc_model_joint_name(const bpc_model* model, int joint);
+/* Parents (parents[j] = parent joint index, -1 for the root; n_joints ints) and rest offsets (offsets[3 j + c],
+ * metres, from the parent in the T-pose rest frames that the rotations of BPC_OUTPUT_ROTATIONS are relative to;
+ * joint 0's offset is its rest position). Either buffer may be NULL (not written); a capacity (in ints /
+ * floats) below n_joints / 3 n_joints is BPC_ERR_BUFFER_TOO_SMALL. */
+BPC_API bpc_status bpc_model_get_skeleton(const bpc_model* model, int* parents, size_t parents_capacity, float* offsets,
+                                          size_t offsets_capacity);
+
+/* The words of `text` outside the model's vocabulary (generated as <unk>), in text order, separated by single
+ * spaces, NUL-terminated, into out[capacity] (out may be NULL: only the sizes). *n_words (nullable) receives
+ * their number, *size (nullable) the bytes the list needs including the NUL. A too small buffer is
+ * BPC_ERR_BUFFER_TOO_SMALL (with *size set). A text without words or with too many words is
+ * BPC_ERR_INVALID_ARGUMENT, as for bpc_generate. bpc_generate also reports unknown words through the log
+ * callback (BPC_LOG_WARNING). */
+BPC_API bpc_status bpc_text_unknown_words(const bpc_model* model, const char* text, char* out, size_t capacity,
+                                          int* n_words, size_t* size);
+
+/* OpenMP threads of the calls made with this context (bpc_generate, bpc_embed, bpc_extract_phase): 0 = the
+ * OpenMP default ($OMP_NUM_THREADS, else every core), n >= 1 = n threads. Applies to the calling thread
+ * during each call only, so contexts on different threads may use different counts. */
+BPC_API bpc_status bpc_context_set_threads(bpc_context* ctx, int n_threads);
+
+/* Progress / cancel callback of bpc_generate: called on the generating thread before each sampler step with
+ * (step, total) = (0, steps) ... (steps - 1, steps) and once with (steps, steps) before decoding. Return 0
+ * to go on, non-zero to stop: bpc_generate then returns BPC_ERR_CANCELLED and the context keeps its previous
+ * motion. fn NULL removes the callback. `user` is passed back unchanged. */
+typedef int (*bpc_progress_fn)(int step, int total, void* user);
+BPC_API bpc_status bpc_context_set_progress(bpc_context* ctx, bpc_progress_fn fn, void* user);
+
+/* Log messages of the library: every failed call (BPC_LOG_ERROR, the bpc_last_error() text), warnings
+ * (unknown words of a prompt), information (a model loaded). One callback for the process; it may be called
+ * from any thread that calls into bpc, at the same time from several (make it thread-safe). fn NULL: no
+ * logging (the default). Set it before starting threads that use bpc. */
+typedef enum bpc_log_level { BPC_LOG_ERROR = 0, BPC_LOG_WARNING = 1, BPC_LOG_INFO = 2 } bpc_log_level;
+typedef void (*bpc_log_fn)(bpc_log_level level, const char* message, void* user);
+BPC_API void bpc_set_log_callback(bpc_log_fn fn, void* user);
+
+/* The default model directory into out[capacity] (NUL-terminated): $BPC_MODEL_DIR (else $BPC_MODEL) when set,
+ * else the first of LIBDIR/../share/bpc/model next to libbpc.so (or BINDIR/../share/bpc/model next to a
+ * program linking libbpc.a) that holds a model.json (the layout of cmake --install). BPC_ERR_MODEL naming
+ * the directories tried when there is none; BPC_ERR_BUFFER_TOO_SMALL when the path does not fit. */
+BPC_API bpc_status bpc_default_model_dir(char* out, size_t capacity);
 
 #ifdef __cplusplus
 }
