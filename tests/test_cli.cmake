@@ -132,7 +132,7 @@ else()
   bpc_cli_test(phase_missing_file 1 "BVH file '/nonexistent.bvh' not found" "phase|/nonexistent.bvh|--model|${_m}")
   bpc_cli_test(phase_no_file 2 "phase needs exactly one BVH file" "phase|--model|${_m}")
   if(NOT EXISTS ${PROJECT_SOURCE_DIR}/data/model)
-    bpc_cli_test(no_default_model 1 "default model directory '.*data/model' does not exist" "inspect"
+    bpc_cli_test(no_default_model 1 "no default model: none of the default model directories .*data/model" "inspect"
       -DUNSET_MODEL_ENV=1)
   endif()
 endif()

@@ -1,14 +1,17 @@
 // tools/cli/bpc_main.cpp - the `bpc` command-line program (docs/api.md, "Command line").
 //
 //   bpc generate --text "a person waves with the right hand" --frames 120 --seed 7 --out wave.bvh
+//   bpc generate --text "a person walks forward" --out walk.glb          (glTF 2.0: .gltf or .glb)
 //   bpc generate --text "..." --control ref.bvh --edit right_arm.A*=1.5 --edit legs.F*=0.5 --out edited.bvh
 //   bpc phase ref.bvh [--json]
 //   bpc inspect [MODEL_DIR]
 //   bpc batch JOBS.json --out-dir DIR        (tools/cli/batch.cpp: many jobs in one process)
 //
-// Model directory: --model DIR, else $BPC_MODEL, else the compile-time BPC_DEFAULT_MODEL_DIR (data/model).
+// Model directory: --model DIR, else $BPC_MODEL_DIR (or $BPC_MODEL), else PREFIX/share/bpc/model next to the
+// installed program, else the compile-time BPC_DEFAULT_MODEL_DIR (the source tree's data/model).
 // Exit status: 0 success, 1 runtime error (bad file, model, input the model refuses), 2 usage error.
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -25,6 +28,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bpc/pipeline.hpp"
+#include "bpc/skeleton/gltf.hpp"
 #include "bpc/skeleton/skeleton.hpp"
 
 #ifndef BPC_DEFAULT_MODEL_DIR
@@ -41,27 +45,71 @@ int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::stri
 namespace {
 
 const char* kUsage =
-    "usage: bpc <command> [options]\n"
+    "usage: bpc <command> [options]        (bpc <command> --help: its options, defaults and limits)\n"
     "\n"
     "commands:\n"
-    "  generate --text TEXT [--frames N] [--seed N] [--sampler lcm|ddim|flow] [--steps N] [--guidance X]\n"
-    "           [--control REF.bvh] [--edit EDIT]... [--strength X] [--out OUT.bvh] [--json OUT.json]\n"
-    "           Generates a motion (at least one of --out / --json). With --control, the phase of the reference\n"
-    "           BVH (edited by each --edit) controls the generation and --frames defaults to its length; with\n"
-    "           --edit alone, the edits apply to the phase of the motion generated from the same text and seed.\n"
-    "           EDIT: part.K[.channel](*=|+=)value[@start:end[:blend]], K in A F (scale, *=) or S B (shift, +=);\n"
-    "           parts: left_up right_up left_low right_low trunk, left_arm right_arm left_leg right_leg, arms legs all.\n"
-    "  phase REF.bvh [--json]\n"
-    "           Prints the phase parameters A F S B of each body part (means over frames; --json: every frame).\n"
-    "  inspect [MODEL_DIR]\n"
-    "           Lists the model's components, sizes, tensor and parameter counts.\n"
-    "  batch JOBS.json --out-dir DIR [--report REPORT.json]\n"
-    "           Runs a JSON list of generation jobs in one process, writing .npy features (bpc batch --help).\n"
-    "  version  Prints the library version.\n"
+    "  generate  Generates a motion from a text (BVH, glTF 2.0 .gltf / .glb, JSON), optionally under the\n"
+    "            control of a reference motion's phase, edited per body part.\n"
+    "  phase     Prints the phase parameters A F S B of each body part of a BVH file.\n"
+    "  inspect   Lists the model's components, sizes, tensor and parameter counts.\n"
+    "  batch     Runs a JSON list of generation jobs in one process, writing .npy features.\n"
+    "  version   Prints the library version.\n"
     "\n"
     "common options:\n"
-    "  --model DIR   model directory (default: $BPC_MODEL, else " BPC_DEFAULT_MODEL_DIR ")\n"
-    "  -h, --help    this help\n";
+    "  --model DIR   model directory (default: $BPC_MODEL_DIR or $BPC_MODEL, else PREFIX/share/bpc/model of an\n"
+    "                installed bpc, else " BPC_DEFAULT_MODEL_DIR ")\n"
+    "  -h, --help    this help\n"
+    "\n"
+    "exit status: 0 success, 1 runtime error (files, model, input the model refuses), 2 usage error\n";
+
+const char* kGenerateUsage =
+    "usage: bpc generate --text TEXT [options] --out OUT.bvh|OUT.gltf|OUT.glb [--json OUT.json]\n"
+    "\n"
+    "Generates a motion (at least one of --out / --json). With --control, the phase of the reference BVH\n"
+    "(edited by each --edit) controls the generation and --frames defaults to its length; with --edit alone,\n"
+    "the edits apply to the phase of the motion generated from the same text and seed.\n"
+    "\n"
+    "  --text TEXT        the prompt: words of the letters a-z (others are ignored), at most the model's\n"
+    "                     max words; words outside the vocabulary are generated as <unk> (a warning names them)\n"
+    "  --frames N         frames at the model's fps, 1 .. the model's max frames (default 120, or the\n"
+    "                     control reference's length)\n"
+    "  --seed N           noise seed, 0 .. 2^64-1 (default 0)\n"
+    "  --sampler S        lcm | ddim | flow (default lcm)\n"
+    "  --steps N          sampler steps (default: the model's, per sampler); lcm: a count of the model's LCM\n"
+    "                     table, ddim: 1 .. the model's training steps, flow: 1 .. a fixed limit (the values\n"
+    "                     of the model: below)\n"
+    "  --guidance X       lcm: the embedded guidance w; ddim / flow: the CFG scale (1 = no unconditional\n"
+    "                     pass); any finite number (default: the model's, per sampler)\n"
+    "  --control REF.bvh  a reference motion (Bandai skeleton, centimetres) whose phase controls the result\n"
+    "  --edit EDIT        a phase edit (repeatable): part.K[.channel](*=|+=)value[@start:end[:blend]], K in\n"
+    "                     A F (scale, *=) or S B (shift, +=); parts: left_up right_up left_low right_low trunk,\n"
+    "                     left_arm right_arm left_leg right_leg, arms legs all\n"
+    "  --strength X       ControlNet residual scale, finite (default: the model's control strength);\n"
+    "                     needs --control or --edit\n"
+    "  --out FILE         .bvh (Bandai hierarchy, ZXY Euler) or .gltf / .glb (glTF 2.0: skin + animation,\n"
+    "                     metres, Y up); never the --control file\n"
+    "  --units cm|m       BVH lengths (default cm, what bpc reads back; m for tools that take metres)\n"
+    "  --json FILE        the bpc-motion JSON (joint positions and rotations per frame)\n"
+    "  --model DIR        model directory (bpc --help)\n";
+
+const char* kPhaseUsage =
+    "usage: bpc phase REF.bvh [--json] [--model DIR]\n"
+    "\n"
+    "Prints the phase parameters A (amplitude), F (Hz), S (cycles), B (offset) of each body part and phase\n"
+    "channel of a BVH file (Bandai skeleton, centimetres, any frame rate from 1 to 1000 fps; resampled to the\n"
+    "model's fps). Needs a model with a phase extractor.\n"
+    "\n"
+    "  --json       every frame as JSON on stdout (default: the means over frames as a table)\n"
+    "  --model DIR  model directory (bpc --help)\n";
+
+const char* kInspectUsage =
+    "usage: bpc inspect [MODEL_DIR] [--model DIR]\n"
+    "\n"
+    "Loads a model directory (verifying every checksum) and prints its name, sizes, samplers and their\n"
+    "defaults, the phase model, and every component with its file, bytes, tensors, parameters and config.\n"
+    "MODEL_DIR and --model are the same (give one); default: the default model (bpc --help).\n";
+
+const char* kVersionUsage = "usage: bpc version | bpc --version\n\nPrints the library version.\n";
 
 /// A usage error (exit status 2).
 struct UsageError {
@@ -81,7 +129,8 @@ struct Args {
 // Flags that take a value, per command; "--json" takes a value for generate only.
 bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
-                                               "--control", "--edit", "--strength", "--out", "--json", "--model"};
+                                               "--control", "--edit", "--strength", "--out", "--json", "--model",
+                                               "--units"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
   return flag == "--model";
 }
@@ -149,12 +198,7 @@ double parse_double(const std::string& flag, const std::string& v) {
 
 std::string model_dir(const Args& a) {
   if (a.single.count("--model")) return a.single.at("--model");
-  if (const char* env = std::getenv("BPC_MODEL"); env && *env) return env;
-  const std::string d = BPC_DEFAULT_MODEL_DIR;
-  if (!fs::exists(d))
-    bpc::fail("no model: the default model directory '", d,
-              "' does not exist (pass --model DIR or set BPC_MODEL to an exported model directory)");
-  return d;
+  return bpc::default_model_dir(BPC_DEFAULT_MODEL_DIR);
 }
 
 std::string batch_model_dir(const std::string* arg) {
@@ -176,6 +220,17 @@ void require_file(const std::string& path, const char* what) {
 }
 
 // ---- generate ---------------------------------------------------------------------------------------------
+enum class OutFormat { Bvh, Gltf };
+
+// The --out format from the file name's extension (case-insensitive): .bvh, .gltf or .glb.
+OutFormat out_format(const std::string& path) {
+  if (bpc::skel::gltf_file_kind(path) != bpc::skel::GltfFile::None) return OutFormat::Gltf;
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == ".bvh") return OutFormat::Bvh;
+  usage_error("--out '" + path + "': unknown format '" + ext + "' (use .bvh, .gltf or .glb)");
+}
+
 int cmd_generate(const Args& a) {
   if (!a.positional.empty()) usage_error("unexpected argument '" + a.positional[0] + "' (generate takes options only)");
   auto get = [&](const char* k) -> const std::string* {
@@ -186,7 +241,14 @@ int cmd_generate(const Args& a) {
   const std::string* out = get("--out");
   const std::string* json = get("--json");
   const std::string* control = get("--control");
-  if (!out && !json) usage_error("generate needs --out OUT.bvh and/or --json OUT.json");
+  if (!out && !json) usage_error("generate needs --out OUT.bvh|OUT.gltf|OUT.glb and/or --json OUT.json");
+  const OutFormat format = out ? out_format(*out) : OutFormat::Bvh;
+  bool metres = false;
+  if (const std::string* u = get("--units")) {
+    if (*u != "cm" && *u != "m") usage_error("--units '" + *u + "': use cm or m");
+    if (!out || format != OutFormat::Bvh) usage_error("--units applies to BVH output (--out FILE.bvh); glTF is in metres");
+    metres = *u == "m";
+  }
   if (get("--strength") && !control && a.edits.empty()) usage_error("--strength needs --control or --edit");
   // Never overwrite an input file.
   for (const std::string* o : {out, json}) {
@@ -247,7 +309,8 @@ int cmd_generate(const Args& a) {
     }
   }
   const bpc::Motion& m = ctx.generate(p);
-  if (out) model.write_bvh(*out, m);
+  if (out && format == OutFormat::Bvh) model.write_bvh(*out, m, metres);
+  if (out && format == OutFormat::Gltf) model.write_gltf(*out, m);
   if (json) model.write_json(*json, m, 1);
   std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s\n", m.n_frames(),
                bpc::sampler_kind_name(p.sampler), model.steps_for(p), model.steps_for(p) == 1 ? "" : "s",
@@ -357,6 +420,38 @@ int cmd_inspect(const Args& a) {
   return 0;
 }
 
+// `bpc generate --help`: the usage, then the limits and defaults of the model that would be used (--model
+// DIR or the default model) when it loads; without a model, a line saying so.
+int print_generate_help(int argc, char** argv) {
+  std::fputs(kGenerateUsage, stdout);
+  std::string dir;
+  for (int i = 2; i + 1 < argc; ++i)
+    if (std::string(argv[i]) == "--model") dir = argv[i + 1];
+  try {
+    if (dir.empty()) dir = bpc::default_model_dir(BPC_DEFAULT_MODEL_DIR);
+    const bpc::Model m = bpc::Model::load(dir);
+    const auto& d = m.defaults();
+    std::string lcm;
+    for (int k : m.lcm_step_counts()) lcm += (lcm.empty() ? "" : ", ") + std::to_string(k);
+    std::printf("\nmodel '%s' (%s): %g fps\n", m.name().c_str(), m.dir().c_str(), m.fps());
+    std::printf("  --frames     1 .. %d\n  --text       at most %d words\n", m.max_frames(), m.max_words());
+    std::printf("  samplers    ");
+    for (bpc::SamplerKind k : {bpc::SamplerKind::LCM, bpc::SamplerKind::DDIM, bpc::SamplerKind::Flow})
+      if (m.has_sampler(k)) std::printf(" %s%s", bpc::sampler_kind_name(k), m.has_control(k) ? " (+control)" : "");
+    std::printf("\n");
+    if (m.has_sampler(bpc::SamplerKind::LCM))
+      std::printf("  lcm          steps %d (the model has %s), guidance w %g\n", d.lcm_steps, lcm.c_str(), d.lcm_guidance);
+    if (m.has_sampler(bpc::SamplerKind::DDIM))
+      std::printf("  ddim         steps %d (1 .. %d), CFG %g\n", d.ddim_steps, m.train_steps(), d.ddim_guidance);
+    if (m.has_sampler(bpc::SamplerKind::Flow))
+      std::printf("  flow         steps %d (1 .. %d), CFG %g\n", d.flow_steps, bpc::kMaxFlowSteps, d.flow_guidance);
+    std::printf("  --strength   %g\n", d.control_strength);
+  } catch (const bpc::Error& e) {
+    std::printf("\n(no model loaded, so no model limits and defaults above: %s)\n", e.what());
+  }
+  return 0;
+}
+
 // Runs a subcommand and maps its errors to the exit status: usage errors (UsageError, or
 // std::invalid_argument where `invalid_argument_is_usage`: `bpc batch`'s parser) -> 2 with a pointer to
 // `help`, library errors -> 1, anything else -> 1 as an internal error.
@@ -397,7 +492,11 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
     if (s == "-h" || s == "--help" || (i == 1 && s == "help")) {
-      std::fputs(kUsage, stdout);
+      const std::string cmd = i > 1 ? argv[1] : "";
+      if (cmd == "generate") return print_generate_help(argc, argv);
+      std::fputs(cmd == "phase" ? kPhaseUsage : cmd == "inspect" ? kInspectUsage : cmd == "version" ? kVersionUsage
+                                                                                                   : kUsage,
+                 stdout);
       return 0;
     }
     if (i == 1 && (s == "--version")) {
