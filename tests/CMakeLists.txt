@@ -41,3 +41,4 @@ endif()
 include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)
 include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
 include(test_gltf.cmake)  # issue #13: glTF / GLB / metres BVH, the Khronos validator, Blender import
+include(test_packaging.cmake)  # issue #13: install + consumers (packaging_install), shared_exports, c_header_strict
