@@ -16,6 +16,18 @@ scene.render.fps_base = 1.0
 if path.lower().endswith((".gltf", ".glb")):
     bpy.ops.import_scene.gltf(filepath=path)
 else:
+    # Debian's Blender 3.4 BVH importer opens the file with mode 'rU', which its Python 3.11 rejects
+    # ("invalid mode: 'rU'"): give the importer's module an open() without the 'U'.
+    from io_anim_bvh import import_bvh
+
+    if not getattr(import_bvh, "_bpc_open_patched", False):
+        import builtins
+
+        def _open(file, mode="r", *args, **kwargs):
+            return builtins.open(file, mode.replace("U", ""), *args, **kwargs)
+
+        import_bvh.open = _open
+        import_bvh._bpc_open_patched = True
     # BVH in metres (bpc generate --units m): no scaling needed; the frame rate comes from the file
     bpy.ops.import_anim.bvh(filepath=path, global_scale=1.0, use_fps_scale=False, update_scene_fps=True,
                             update_scene_duration=True)

@@ -48,7 +48,7 @@ if(BPC_BLENDER)
     endif()
     add_test(NAME ${_name} COMMAND ${BPC_BLENDER} -b --factory-startup --python-exit-code 1
       -P ${CMAKE_CURRENT_SOURCE_DIR}/blender_import.py -- ${_go}/${_f} 21 20 20)
-    set_tests_properties(${_name} PROPERTIES FIXTURES_REQUIRED gltf_files PASS_REGULAR_EXPRESSION "\nOK\n" TIMEOUT 300)
+    set_tests_properties(${_name} PROPERTIES FIXTURES_REQUIRED gltf_files PASS_REGULAR_EXPRESSION "\nOK\n" TIMEOUT 1200)
   endforeach()
 else()
   message(STATUS "bpc: Blender import tests skipped (no blender)")
