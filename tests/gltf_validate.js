@@ -27,8 +27,9 @@ async function main(files) {
                 ` (validator ${report.validatorVersion})`);
     for (const m of i.messages) console.log(`  ${['error', 'warning', 'info', 'hint'][m.severity]} ${m.code} ${m.pointer || ''}: ${m.message}`);
     const info = report.info || {};
-    console.log(`  animations ${info.animationCount}, skins ${info.skinCount}, nodes ${info.nodeCount}, meshes ${info.meshCount}`);
-    if (i.numErrors > 0 || info.animationCount !== 1 || info.skinCount !== 1) failed++;
+    console.log(`  animations ${info.animationCount}, skins ${info.hasSkins}, draw calls ${info.drawCallCount},` +
+                ` vertices ${info.totalVertexCount}, generator ${info.generator}`);
+    if (i.numErrors > 0 || info.animationCount !== 1 || !info.hasSkins) failed++;
   }
   return failed;
 }
