@@ -14,6 +14,7 @@
 #      c_header_strict     bpc.h compiles as C89, C99 and C11 with -pedantic -Werror -Wall -Wextra.
 # 2. run as a script: cmake -DCASE=install|exports|header ... -P test_packaging.cmake.
 if(CMAKE_SCRIPT_MODE_FILE)
+  cmake_policy(VERSION 3.18)  # IN_LIST
   function(run)
     execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
     string(REPLACE ";" " " cmd "${ARGN}")
