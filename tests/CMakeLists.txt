@@ -15,7 +15,7 @@ set(BPC_NN_TEST_SOURCES
 
 function(bpc_add_test_binary name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE bpc bpc_warnings GTest::gtest GTest::gtest_main GTest::gmock)
+  target_link_libraries(${name} PRIVATE bpc_cxx bpc_warnings GTest::gtest GTest::gtest_main GTest::gmock)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
@@ -34,11 +34,13 @@ execute_process(COMMAND ${BPC_PYTHON} -c "import torch, numpy" RESULT_VARIABLE B
 if(BPC_PY_STATUS EQUAL 0)
   add_test(NAME python_reference
            COMMAND ${BPC_PYTHON} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python
-           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(python_reference PROPERTIES
-                       ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/tools;OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1")
+                       ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/tools;OMP_NUM_THREADS=1;OPENBLAS_NUM_THREADS=1")
 else()
   message(STATUS "bpc: Python reference tests skipped (${BPC_PYTHON} lacks torch/numpy; scripts/setup.sh --python)")
 endif()
 include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)
 include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
+include(test_gltf.cmake)  # issue #13: glTF / GLB / metres BVH, the Khronos validator, Blender import
+include(test_packaging.cmake)  # issue #13: install + consumers (packaging_install), shared_exports, c_header_strict

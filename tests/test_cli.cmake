@@ -149,8 +149,8 @@ else()
   add_test(NAME cli_control_round_trip COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:bpc_cli> -DMODEL=${_m}
            -DWORK=${_o}/roundtrip -DFRAMES=24 -P ${CMAKE_CURRENT_SOURCE_DIR}/test_roundtrip.cmake)
   set_tests_properties(cli_control_round_trip PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
-  if(NOT EXISTS ${CMAKE_SOURCE_DIR}/data/model)
-    bpc_cli_test(no_default_model 1 "default model directory '.*data/model' does not exist" "inspect"
+  if(NOT EXISTS ${PROJECT_SOURCE_DIR}/data/model)
+    bpc_cli_test(no_default_model 1 "no default model: none of the default model directories .*data/model" "inspect"
       -DUNSET_MODEL_ENV=1)
   endif()
 endif()
