@@ -521,7 +521,7 @@ bpc_status bpc_write_gltf(const bpc_context* ctx, const char* path) {
   if (bpc::skel::gltf_file_kind(path) == bpc::skel::GltfFile::None)
     return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_write_gltf: '") + path + "' must end in .gltf or .glb");
   return guarded(BPC_ERR_IO, [&] {
-    ctx->owner->model.write_gltf(path, ctx->ctx.last());
+    ctx->ctx.model().write_gltf(path, ctx->ctx.last());
     return BPC_OK;
   });
 }
@@ -531,7 +531,7 @@ bpc_status bpc_write_bvh_units(const bpc_context* ctx, const char* path, int uni
   BPC_REQUIRE(path, "bpc_write_bvh_units", "path");
   if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_write_bvh_units: no motion generated yet");
   return guarded(BPC_ERR_IO, [&] {
-    ctx->owner->model.write_bvh(path, ctx->ctx.last(), units_metres != 0);
+    ctx->ctx.model().write_bvh(path, ctx->ctx.last(), units_metres != 0);
     return BPC_OK;
   });
 }
