@@ -2,6 +2,7 @@
 # count and the animation's frame count.
 #   blender -b --factory-startup --python-exit-code 1 -P tests/blender_import.py -- FILE MIN_BONES FRAMES FPS
 # glTF keyframe times are converted at the scene's frame rate, so the scene is set to the motion's FPS first.
+# Two workarounds for Debian's Blender 3.4 (Python 3.11, numpy 1.24) are applied below.
 import sys
 
 import bpy
@@ -14,6 +15,12 @@ scene = bpy.context.scene
 scene.render.fps = fps
 scene.render.fps_base = 1.0
 if path.lower().endswith((".gltf", ".glb")):
+    # Debian's Blender 3.4 glTF importer uses np.bool, which numpy >= 1.24 removed: restore the aliases.
+    import numpy as np
+
+    for _name, _type in (("bool", bool), ("int", int), ("float", float), ("object", object)):
+        if _name not in np.__dict__:
+            setattr(np, _name, _type)
     bpy.ops.import_scene.gltf(filepath=path)
 else:
     # Debian's Blender 3.4 BVH importer opens the file with mode 'rU', which its Python 3.11 rejects
