@@ -139,8 +139,9 @@ else()
   bpc_cli_test(out_is_model_file 1 "refusing to overwrite the input '.*model_copy/model.json' with the output"
     "generate|--model|${_o}/model_copy|--text|${_t}|--frames|8|--out|${_o}/x.bvh|--json|${_o}/model_copy/model.json"
     -DCOPY_DIR_FROM=${_m} -DCOPY_DIR_TO=${_o}/model_copy -DUNCHANGED=${_o}/model_copy/model.json)
-  bpc_cli_test(out_is_directory 1 "--out '${_o}' is a directory"
-    "generate|--model|${_m}|--text|${_t}|--frames|8|--out|${_o}")
+  file(MAKE_DIRECTORY ${_o}/a_directory.bvh)  # a directory with an output's name: refused before anything is written
+  bpc_cli_test(out_is_directory 1 "--out '${_o}/a_directory.bvh' is a directory"
+    "generate|--model|${_m}|--text|${_t}|--frames|8|--out|${_o}/a_directory.bvh")
   bpc_cli_test(missing_model 1 "no model.json"
     "generate|--model|/nonexistent/model|--text|${_t}|--frames|8|--out|${_o}/x.bvh")
   bpc_cli_test(phase_missing_file 1 "BVH file '/nonexistent.bvh' not found" "phase|/nonexistent.bvh|--model|${_m}")
