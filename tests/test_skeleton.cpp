@@ -5,11 +5,16 @@
 // features 2e-5 (6-decimal text, float32 features, re-integrated root).
 #include <gtest/gtest.h>
 
+<<<<<<< ours
 #include <chrono>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+=======
+#include <cmath>
+#include <ctime>
+>>>>>>> theirs
 #include <cstdio>
 #include <fstream>
 #include <functional>
@@ -490,11 +495,11 @@ TEST(Skeleton, ManyNestedJointsParseInLinearTime) {
   t += "End Site\n{\nOFFSET 0 1 0\n}\n";
   for (int i = 0; i < n; ++i) t += "}\n";
   t += "MOTION\nFrames: 1\nFrame Time: 0.05\n0 0 0\n";
-  const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t c0 = std::clock();  // CPU time: the test machine may be shared
   const Bvh b = parse_bvh(t, "deep.bvh");
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double s = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
   EXPECT_EQ(b.joints.size(), static_cast<size_t>(n));
-  EXPECT_LT(s, 5.0) << "parse of " << n << " nested joints took " << s << " s";  // quadratic: about a minute
+  EXPECT_LT(s, 5.0) << "parse of " << n << " nested joints took " << s << " s CPU";  // quadratic: about a minute
   const std::string dup = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nJOINT b\n{\nOFFSET 0 0 0\n}\nJOINT a\n{\nOFFSET 0 0 0\n}\n}\n"
                           "MOTION\nFrames: 1\nFrame Time: 0.05\n\n";
   EXPECT_NE(error_of([&] { parse_bvh(dup, "dup.bvh"); }).find("dup.bvh:9: duplicate joint name: 'JOINT a'"),
