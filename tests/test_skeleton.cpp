@@ -5,16 +5,11 @@
 // features 2e-5 (6-decimal text, float32 features, re-integrated root).
 #include <gtest/gtest.h>
 
-<<<<<<< ours
-#include <chrono>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-=======
-#include <cmath>
 #include <ctime>
->>>>>>> theirs
 #include <cstdio>
 #include <fstream>
 #include <functional>
