@@ -32,7 +32,8 @@ else()
   set(BPC_CONFIG_STATIC ON)
 endif()
 configure_package_config_file(${CMAKE_CURRENT_LIST_DIR}/bpcConfig.cmake.in ${PROJECT_BINARY_DIR}/bpcConfig.cmake
-                              INSTALL_DESTINATION ${BPC_INSTALL_CMAKEDIR})
+                              INSTALL_DESTINATION ${BPC_INSTALL_CMAKEDIR}
+                              PATH_VARS CMAKE_INSTALL_INCLUDEDIR CMAKE_INSTALL_DATADIR)
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/bpcConfigVersion.cmake VERSION ${PROJECT_VERSION}
                                  COMPATIBILITY SameMinorVersion)  # 0.x: minor versions may break the API
 install(FILES ${PROJECT_BINARY_DIR}/bpcConfig.cmake ${PROJECT_BINARY_DIR}/bpcConfigVersion.cmake
