@@ -11,8 +11,11 @@
 #      c_api_hooks         tests/test_c_hooks.c (C89): skeleton query, unknown words, threads, progress / cancel,
 #                          log callback, glTF / metres BVH writers, default model directory.
 #      docs_api_blocks     tests/test_docs.cmake: the C and C++ code blocks of docs/api.md compile.
+#      packaging_subproject  a parent project add_subdirectory()s bpc: no build type, tools, tests or benchmarks
+#                          are set up, bpc::bpc has no compile options / definitions, and the parent's target
+#                          compiles without -march=native, -fopenmp or the Eigen definition.
 #      c_header_strict     bpc.h compiles as C89, C99 and C11 with -pedantic -Werror -Wall -Wextra.
-# 2. run as a script: cmake -DCASE=install|exports|header ... -P test_packaging.cmake.
+# 2. run as a script: cmake -DCASE=install|subproject|exports|header ... -P test_packaging.cmake.
 if(CMAKE_SCRIPT_MODE_FILE)
   cmake_policy(VERSION 3.18)  # IN_LIST
   function(run)
@@ -31,6 +34,30 @@ if(CMAKE_SCRIPT_MODE_FILE)
     foreach(std c89 c99 c11)
       run(${CC} -std=${std} -pedantic -Werror -Wall -Wextra -I${SRC}/include -fsyntax-only ${WORK}/header.c)
     endforeach()
+    return()
+  endif()
+
+  if(CASE STREQUAL "subproject")
+    # a parent project that add_subdirectory()s bpc: nothing of bpc's own build leaks into it
+    file(REMOVE_RECURSE "${WORK}")
+    file(MAKE_DIRECTORY "${WORK}/src")
+    file(WRITE "${WORK}/src/game.c" "#include <bpc/bpc.h>\nint main(void) { return bpc_version() == 0; }\n")
+    file(WRITE "${WORK}/src/CMakeLists.txt" "cmake_minimum_required(VERSION 3.18)
+project(game C CXX)
+add_subdirectory(\"${SRC}\" bpc)
+add_executable(game game.c)
+target_link_libraries(game PRIVATE bpc::bpc)
+get_target_property(o bpc INTERFACE_COMPILE_OPTIONS)
+get_target_property(d bpc INTERFACE_COMPILE_DEFINITIONS)
+if(o OR d OR CMAKE_BUILD_TYPE OR TARGET bpc_cli OR TARGET bpc_core_tests OR TARGET bench_aits)
+  message(FATAL_ERROR \"bpc leaks into its parent: options '\${o}', definitions '\${d}', build type '\${CMAKE_BUILD_TYPE}', or tools / tests / benchmarks were added\")
+endif()
+")
+    run(${CMAKE_COMMAND} -S "${WORK}/src" -B "${WORK}/build" "-DCMAKE_C_COMPILER=${CC}" "-DCMAKE_CXX_COMPILER=${CXX}")
+    file(READ "${WORK}/build/CMakeFiles/game.dir/flags.make" fl)
+    if(fl MATCHES "march=native|fopenmp|EIGEN_STACK_ALLOCATION_LIMIT")
+      message(FATAL_ERROR "bpc leaks a private compile option into its parent's target:\n${fl}")
+    endif()
     return()
   endif()
 
@@ -212,6 +239,8 @@ else()
   add_test(NAME docs_api_blocks COMMAND ${CMAKE_COMMAND} -DDOC=${PROJECT_SOURCE_DIR}/docs/api.md
     -DSRC=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/docs_blocks -DCC=${CMAKE_C_COMPILER}
     -DCXX=${CMAKE_CXX_COMPILER} "-DINCLUDES=${_eigen_inc}\;${_json_inc}" -P ${CMAKE_CURRENT_SOURCE_DIR}/test_docs.cmake)
+  add_test(NAME packaging_subproject COMMAND ${CMAKE_COMMAND} -DCASE=subproject -DSRC=${PROJECT_SOURCE_DIR}
+    -DWORK=${CMAKE_CURRENT_BINARY_DIR}/subproject -DCC=${CMAKE_C_COMPILER} -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
   add_test(NAME c_header_strict COMMAND ${CMAKE_COMMAND} -DCASE=header -DSRC=${PROJECT_SOURCE_DIR}
     -DWORK=${CMAKE_CURRENT_BINARY_DIR}/header_check -DCC=${CMAKE_C_COMPILER} -P ${_pk})
 endif()
