@@ -22,7 +22,7 @@ endfunction()
 
 bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
-bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp)
+bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp test_response.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
 
 # Python reference tests (tools/bpc_ref): run when /usr/bin/python3 has torch and numpy
@@ -40,3 +40,4 @@ else()
 endif()
 include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)
 include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
+include(test_response.cmake)  # issue #10: bpc response (cli_response, cli_response_shipped, cli_response_*)

@@ -5,6 +5,7 @@
 //   bpc phase ref.bvh [--json]
 //   bpc inspect [MODEL_DIR]
 //   bpc batch JOBS.json --out-dir DIR        (tools/cli/batch.cpp: many jobs in one process)
+//   bpc response --text "..." --edit right_arm.A*=1.5   (tools/cli/response.cpp: how well an edit was followed)
 //
 // Model directory: --model DIR, else $BPC_MODEL, else the compile-time BPC_DEFAULT_MODEL_DIR (data/model).
 // Exit status: 0 success, 1 runtime error (bad file, model, input the model refuses), 2 usage error.
@@ -26,6 +27,7 @@
 
 #include "bpc/pipeline.hpp"
 #include "bpc/skeleton/skeleton.hpp"
+#include "cli_common.hpp"
 
 #ifndef BPC_DEFAULT_MODEL_DIR
 #define BPC_DEFAULT_MODEL_DIR "data/model"
@@ -36,6 +38,7 @@ namespace fs = std::filesystem;
 namespace bpc_cli {
 extern const char* kBatchUsage;
 int cmd_batch(int argc, char** argv, std::string (*model_dir_fn)(const std::string*));
+int cmd_response(int argc, char** argv, std::string (*model_dir_fn)(const std::string*));  // response.cpp
 }  // namespace bpc_cli
 
 namespace {
@@ -57,18 +60,20 @@ const char* kUsage =
     "           Lists the model's components, sizes, tensor and parameter counts.\n"
     "  batch JOBS.json --out-dir DIR [--report REPORT.json]\n"
     "           Runs a JSON list of generation jobs in one process, writing .npy features (bpc batch --help).\n"
+    "  response --text TEXT --edit EDIT [--edit EDIT]... [--frames N] [--seed N] [--sampler S] [--json OUT.json]\n"
+    "           Generates the text's motion and the edited one and prints how well every part followed the\n"
+    "           edits: extractor (closed loop) and model-free measures, locality (bpc response --help).\n"
     "  version  Prints the library version.\n"
     "\n"
     "common options:\n"
     "  --model DIR   model directory (default: $BPC_MODEL, else " BPC_DEFAULT_MODEL_DIR ")\n"
     "  -h, --help    this help\n";
 
-/// A usage error (exit status 2).
-struct UsageError {
-  std::string msg;
-};
-
-[[noreturn]] void usage_error(const std::string& msg) { throw UsageError{msg}; }
+using bpc_cli::parse_double;
+using bpc_cli::parse_int;
+using bpc_cli::parse_seed;
+using bpc_cli::usage_error;
+using bpc_cli::UsageError;
 
 struct Args {
   std::string command;
@@ -117,34 +122,6 @@ Args parse_args(int argc, char** argv) {
     }
   }
   return a;
-}
-
-long long parse_int(const std::string& flag, const std::string& v, long long lo, long long hi) {
-  long long x = 0;
-  const char* b = v.data();
-  const char* e = v.data() + v.size();
-  if (b != e && *b == '+') ++b;
-  auto r = std::from_chars(b, e, x);
-  if (v.empty() || r.ec != std::errc() || r.ptr != e) usage_error("bad number for " + flag + ": '" + v + "' (expected an integer)");
-  if (x < lo || x > hi)
-    usage_error(flag + " " + v + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
-  return x;
-}
-
-std::uint64_t parse_seed(const std::string& v) {
-  std::uint64_t x = 0;
-  auto r = std::from_chars(v.data(), v.data() + v.size(), x);
-  if (v.empty() || r.ec != std::errc() || r.ptr != v.data() + v.size())
-    usage_error("bad number for --seed: '" + v + "' (expected an integer in [0, 2^64))");
-  return x;
-}
-
-double parse_double(const std::string& flag, const std::string& v) {
-  char* end = nullptr;
-  const double x = std::strtod(v.c_str(), &end);
-  if (v.empty() || end != v.c_str() + v.size() || !std::isfinite(x))
-    usage_error("bad number for " + flag + ": '" + v + "' (expected a finite number)");
-  return x;
 }
 
 std::string model_dir(const Args& a) {
@@ -201,13 +178,7 @@ int cmd_generate(const Args& a) {
   std::optional<int> frames;
   if (auto v = get("--frames")) frames = static_cast<int>(parse_int("--frames", *v, -1000000000LL, 1000000000LL));
   if (auto v = get("--seed")) p.seed = parse_seed(*v);
-  if (auto v = get("--sampler")) {
-    try {
-      p.sampler = bpc::sampler_kind_from_string(*v);
-    } catch (const bpc::Error& e) {
-      usage_error(e.what());
-    }
-  }
+  if (auto v = get("--sampler")) p.sampler = bpc_cli::parse_sampler(*v);
   if (auto v = get("--steps")) p.steps = static_cast<int>(parse_int("--steps", *v, 1, 100000));
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
@@ -394,6 +365,8 @@ int main(int argc, char** argv) {
       }
     return run_reporting_errors("bpc batch --help", true, [&] { return bpc_cli::cmd_batch(argc, argv, batch_model_dir); });
   }
+  if (argc >= 2 && std::strcmp(argv[1], "response") == 0)  // tools/cli/response.cpp (prints its own --help)
+    return run_reporting_errors("bpc response --help", false, [&] { return bpc_cli::cmd_response(argc, argv, batch_model_dir); });
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
     if (s == "-h" || s == "--help" || (i == 1 && s == "help")) {
