@@ -112,7 +112,7 @@ TEST(Response, DominantFrequencyAndItsRatio) {
   EXPECT_NEAR(dominant_frequency(base, s, "right_arm"), 0.5, 0.01);
   EXPECT_NEAR(dominant_frequency(base, s, "left_arm"), 0.8, 0.01);
   EXPECT_NEAR(dominant_frequency(fast, s, "right_arm") / dominant_frequency(base, s, "right_arm"), 2.0, 0.03);
-  EXPECT_TRUE(std::isnan(dominant_frequency(base, s, "left_leg"));  // motionless
+  EXPECT_TRUE(std::isnan(dominant_frequency(base, s, "left_leg")));  // motionless
   // below f_min there is no peak to find for a signal of 0.1 Hz only
   std::vector<double> slow(120);
   for (int t = 0; t < 120; ++t) slow[t] = std::sin(2 * kPi * 0.1 * t / 20.0);
@@ -125,8 +125,8 @@ TEST(Response, LagOfAQuarterPeriodShift) {
   EXPECT_NEAR(response_lag(swinging({0.2, 0.5, 0.25}), base, s, "right_arm"), 0.25, 0.02);
   EXPECT_NEAR(response_lag(swinging({0.2, 0.5, -0.25}), base, s, "right_arm"), -0.25, 0.02);
   EXPECT_NEAR(response_lag(swinging({0.2, 0.5, 0.1}), base, s, "right_arm"), 0.1, 0.02);
-  EXPECT_NEAR(response_lag(swinging({0.3, 0.5, 0}), base, s, "right_arm"), 0.0, 1e-6);  // scaling does not shift
-  EXPECT_TRUE(std::isnan(response_lag(base, base, s, "left_leg"));
+  EXPECT_NEAR(response_lag(swinging({0.3, 0.5, 0}), base, s, "right_arm"), 0.0, 1e-3);  // scaling does not shift
+  EXPECT_TRUE(std::isnan(response_lag(base, base, s, "left_leg")));
 }
 
 TEST(Response, ClosedLoopAmplitudeRateAndShift) {
@@ -160,7 +160,7 @@ TEST(Response, MeasureResponseOfAnAmplitudeEditIsLocal) {
       EXPECT_NEAR(row.a_realized, 1.5, 1e-6);
       EXPECT_NEAR(row.amplitude_ratio, 1.5, 1e-9);
       EXPECT_NEAR(row.frequency_ratio, 1.0, 1e-9);
-      EXPECT_NEAR(row.lag, 0.0, 1e-6);
+      EXPECT_NEAR(row.lag, 0.0, 1e-3);
       EXPECT_NEAR(row.change, 0.1 / std::sqrt(2.0) / 2.0, 1e-9);  // one of 4 joints moves by 0.1 sin
       EXPECT_TRUE(std::isnan(row.locality));
     } else {

@@ -120,7 +120,8 @@ inline skel::Motion positions_motion(const Mat& positions, double fps) {
 /// order of its parts. Throws bpc::Error "unknown body part ..." for other names.
 inline std::vector<int> part_joints(const skel::Skeleton& s, const std::string& name) {
   std::vector<int> joints;
-  for (int p : s.body_parts().resolve(name)) {
+  const BodyParts parts = s.body_parts();  // a value: resolve() returns a reference into it
+  for (int p : parts.resolve(name)) {
     const std::vector<int>& js = s.part_joints.at(s.part_order[p]);
     joints.insert(joints.end(), js.begin(), js.end());
   }
@@ -131,7 +132,8 @@ inline std::vector<int> part_joints(const skel::Skeleton& s, const std::string& 
 /// "Hand", "Foot" or "Head", else its last joint. Its trajectory carries the part's rhythm most clearly
 /// (the largest excursion relative to the root), hence the frequency and lag measures read it.
 inline int end_effector(const skel::Skeleton& s, const std::string& part) {
-  const std::vector<int>& idx = s.body_parts().resolve(part);
+  const BodyParts parts = s.body_parts();
+  const std::vector<int> idx = parts.resolve(part);
   BPC_CHECK(idx.size() == 1, "end_effector: '", part, "' names ", idx.size(), " body parts, give one");
   const std::vector<int>& js = s.part_joints.at(s.part_order[idx[0]]);
   for (int j : js)
@@ -328,7 +330,9 @@ inline double phase_advance_rate(const PhaseParams& p, int part, int channel, do
             p.n_channels, ")");
   BPC_CHECK(p.n_frames() >= 2, "phase_advance_rate: need at least 2 frames, got ", p.n_frames());
   const int c = p.col(part, channel);
-  auto z = [&](int t) { return std::polar(static_cast<double>(p.A(t, c)), 2 * response_detail::kPi * p.S(t, c)); };
+  auto z = [&](int t) {
+    return static_cast<double>(p.A(t, c)) * std::exp(std::complex<double>(0.0, 2 * response_detail::kPi * p.S(t, c)));
+  };
   std::complex<double> acc(0.0, 0.0);
   for (int t = 0; t + 1 < p.n_frames(); ++t) acc += z(t + 1) * std::conj(z(t));
   if (std::abs(acc) == 0) return response_detail::kNaN;
