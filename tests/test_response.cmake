@@ -20,7 +20,7 @@ if(CMAKE_SCRIPT_MODE_FILE)
   if(NOT rc EQUAL 0)
     message(FATAL_ERROR "expected exit status 0, got ${rc}")
   endif()
-  foreach(re "extractor \\(closed loop\\)" "model-free" "right_up +yes +\\| 1\\.50 " "trunk +\\| 1\\.00 "
+  foreach(re "extractor \\(closed loop\\)" "model-free" "right_up +yes +\\| +1\\.50 " "trunk +\\| +1\\.00 "
              "edit right_arm\\.A\\*=1\\.5: right_up A x" "locality: the non-edited parts moved at most")
     if(NOT out MATCHES "${re}")
       message(FATAL_ERROR "stdout does not match '${re}'")

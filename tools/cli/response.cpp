@@ -192,17 +192,18 @@ int cmd_response(int argc, char** argv, std::string (*model_dir_fn)(const std::s
   std::printf("bpc response: \"%s\", %d frames at %g fps, %s (%d step%s), seed %llu; edits: %s\n", p.text.c_str(),
               p.n_frames, model.fps(), bpc::sampler_kind_name(p.sampler), steps, steps == 1 ? "" : "s",
               static_cast<unsigned long long>(p.seed), edit_list.c_str());
-  std::printf("%-10s %-4s %-33s %-33s\n", "", "", "| extractor (closed loop)", "| model-free (joint positions)");
-  std::printf("%-10s %-4s | %-9s %-9s %-11s | %-7s %-7s %-8s %-8s %-8s\n", "", "", "A ratio", "rate ratio",
-              "S shift", "amp", "freq", "lag", "change", "locality");
-  std::printf("%-10s %-4s | %4s %4s %4s %4s %5s %5s | %7s %7s %8s %8s %8s\n", "part", "edit", "cmd", "real", "cmd",
+  std::printf("%-15s | %-39s | %s\n", "", "extractor (closed loop)", "model-free (joint positions)");
+  std::printf("%-15s | %-11s  %-11s  %-13s | %7s %7s %8s %8s %8s\n", "", "A ratio", "rate ratio", "S shift (cyc)",
+              "amp", "freq", "lag", "change", "locality");
+  std::printf("%-10s %-4s | %5s %5s  %5s %5s  %6s %6s | %7s %7s %8s %8s %8s\n", "part", "edit", "cmd", "real", "cmd",
               "real", "cmd", "real", "ratio", "ratio", "(cycles)", "(m)", "");
   for (const auto& r : rows)
-    std::printf("%-10s %-4s | %4s %4s %4s %4s %5s %5s | %7s %7s %8s %8s %8s\n", r.part.c_str(), r.edited ? "yes" : "",
-                num(r.a_commanded, 2).c_str(), num(r.a_realized, 2).c_str(), num(r.rate_commanded, 2).c_str(),
-                num(r.rate_realized, 2).c_str(), num(r.shift_commanded, 2, true).c_str(),
-                num(r.shift_realized, 2, true).c_str(), num(r.amplitude_ratio).c_str(), num(r.frequency_ratio).c_str(),
-                num(r.lag, 3, true).c_str(), num(r.change, 4).c_str(), num(r.locality).c_str());
+    std::printf("%-10s %-4s | %5s %5s  %5s %5s  %6s %6s | %7s %7s %8s %8s %8s\n", r.part.c_str(),
+                r.edited ? "yes" : "", num(r.a_commanded, 2).c_str(), num(r.a_realized, 2).c_str(),
+                num(r.rate_commanded, 2).c_str(), num(r.rate_realized, 2).c_str(),
+                num(r.shift_commanded, 2, true).c_str(), num(r.shift_realized, 2, true).c_str(),
+                num(r.amplitude_ratio).c_str(), num(r.frequency_ratio).c_str(), num(r.lag, 3, true).c_str(),
+                num(r.change, 4).c_str(), num(r.locality).c_str());
   for (const auto& e : edits) print_edit_summary(e, model.body_parts().resolve(e.part), rows);
   double worst = -1;
   const bpc::phase::PartResponse* worst_part = nullptr;
