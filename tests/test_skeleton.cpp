@@ -553,11 +553,12 @@ std::vector<unsigned char> gltf_buffer(const nlohmann::json& g) {
   const std::string prefix = "data:application/octet-stream;base64,";
   EXPECT_EQ(uri.compare(0, prefix.size(), prefix), 0);
   std::vector<unsigned char> out;
-  int val = 0, bits = -8;
+  unsigned val = 0;  // only the low 24 bits matter: masked, so the shift never overflows (UBSan)
+  int bits = -8;
   for (size_t i = prefix.size(); i < uri.size() && uri[i] != '='; ++i) {
     const char c = uri[i];
     const int d = c >= 'A' && c <= 'Z' ? c - 'A' : c >= 'a' && c <= 'z' ? c - 'a' + 26 : c >= '0' && c <= '9' ? c - '0' + 52 : c == '+' ? 62 : 63;
-    val = (val << 6) | d;
+    val = ((val << 6) | static_cast<unsigned>(d)) & 0xffffffu;
     bits += 6;
     if (bits >= 0) {
       out.push_back(static_cast<unsigned char>((val >> bits) & 0xff));
