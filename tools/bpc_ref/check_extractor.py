@@ -87,7 +87,8 @@ def run(args):
     print(text)
     if args.out:
         with open(args.out, "w") as f:
-            f.write("Extractor check (`python -m bpc_ref.check_extractor --model %s --split %s --clips %d`), medians over"
+            f.write("# Extractor check\n\nDoes the phase extractor measure what the edits command? "
+                    "(`python -m bpc_ref.check_extractor --model %s --split %s --clips %d`), medians over"
                     " %d clips:\n\n%s\n" % (args.checkpoint or args.model, args.split, args.clips, len(idx), text))
     return rows
 
