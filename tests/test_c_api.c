@@ -7,19 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#ifndef BPC_DATA_DIR
-#define BPC_DATA_DIR "data"
-#endif
-
-static int g_failures = 0;
-
-#define CHECK(cond)                                                                  \
-  do {                                                                               \
-    if (!(cond)) {                                                                   \
-      fprintf(stderr, "%s:%d: CHECK failed: %s (last error: %s)\n", __FILE__, __LINE__, #cond, bpc_last_error()); \
-      ++g_failures;                                                                  \
-    }                                                                                \
-  } while (0)
+#include "c_check.h"
 
 /* Expects status `want` and a last-error message containing `part`. */
 static void expect_status(bpc_status got, bpc_status want, const char* part, int line) {

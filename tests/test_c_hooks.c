@@ -7,18 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#ifndef BPC_DATA_DIR
-#define BPC_DATA_DIR "data"
-#endif
-
-static int g_failures = 0;
-#define CHECK(cond)                                                                                      \
-  do {                                                                                                   \
-    if (!(cond)) {                                                                                       \
-      fprintf(stderr, "%s:%d: CHECK failed: %s (last error: %s)\n", __FILE__, __LINE__, #cond, bpc_last_error()); \
-      ++g_failures;                                                                                      \
-    }                                                                                                    \
-  } while (0)
+#include "c_check.h"
 
 typedef struct log_state {
   int errors, warnings, infos;

@@ -197,22 +197,13 @@ def random_edit(rng):
     return group, kind, value
 
 
-def phase_rate_hz(params, part_index, fps):
-    """Mean phase advance (Hz) of a part's strongest channel: the angle of sum_t z[t+1] conj(z[t]) with
-    z = A exp(2 pi i S), params A, S [T, 5, K]."""
-    a, sh = params["A"][:, part_index], params["S"][:, part_index]
-    k = int(a.mean(0).argmax())
-    z = a[:, k].double() * torch.exp(2j * math.pi * sh[:, k].double())
-    c = (z[1:] * z[:-1].conj()).sum()
-    return float(abs(torch.angle(c)) / (2 * math.pi) * fps)
-
-
 def build_augmented(data, extractor, per_clip=2, seed=0, with_offset=False, log=print):
     """Original phases and the augmented set for the clips of a MotionData split.
 
     Returns (refs, items): refs = the phase manifold of every original clip (list of [T, D]); items = list of
     dicts {src (clip index), group, kind, value, feats (normalised, torch [T', D]), phase (commanded manifold
     [T', D]: the edit applied to the original's phase on the kept frames)}."""
+    from .control_metrics import phase_advance_hz
     from .phase import PARTS, apply_edits, manifold
     skel = load_skeleton()
     rng = random.Random(seed)
@@ -230,7 +221,9 @@ def build_augmented(data, extractor, per_clip=2, seed=0, with_offset=False, log=
             group, kind, value = random_edit(rng)
             rate = None
             if kind == "S":
-                rate = float(np.mean([phase_rate_hz(params, PARTS.index(p), skel.fps) for p in PART_GROUPS[group]]))
+                rate = float(np.mean([phase_advance_hz(params["A"][:, PARTS.index(p)].numpy(),
+                                                       params["S"][:, PARTS.index(p)].numpy(), skel.fps)
+                                      for p in PART_GROUPS[group]]))
                 if rate < 0.2:  # the part hardly cycles: a shift is not defined
                     continue
             feats, span = edit_clip(clip, group, kind, value, rate)

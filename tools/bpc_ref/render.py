@@ -63,27 +63,23 @@ def render_strip(positions: np.ndarray, parents: Sequence[int], path_png: str, n
     plt.close(fig)
 
 
-def render_traces(positions: np.ndarray, names: Sequence[str], joints: Sequence[str], path_png: str, fps: float,
-                  title: Optional[str] = None):
-    """Root-relative x, y, z of the named joints against time (s), one panel per joint: shows waving and
-    stepping that a strip of 8 frames cannot (a wave period is ~10 frames)."""
+def _joint_panels(names: Sequence[str], joints: Sequence[str], path_png: str, panel_width: float, ylabel: str,
+                  title: Optional[str], draw):
+    """One panel per named joint (shared y axis, time in s), `draw(ax, joint_index)` fills each; saved as PNG.
+    The one place for the layout of render_traces and render_edit_traces."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    P = np.asarray(positions, dtype=np.float64)
-    t = np.arange(P.shape[0]) / fps
-    fig, axes = plt.subplots(1, len(joints), figsize=(3.2 * len(joints), 2.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(joints), figsize=(panel_width * len(joints), 2.6), squeeze=False, sharey=True)
     for ax, name in zip(axes[0], joints):
         if name not in names:
             raise ValueError("unknown joint %r (the motion has %s)" % (name, ", ".join(names)))
-        rel = P[:, list(names).index(name)] - P[:, 0]
-        for k, (axis, col) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
-            ax.plot(t, 100 * (rel[:, k] - rel[:, k].mean()), color=col, lw=1, label=axis)
+        draw(ax, list(names).index(name))
         ax.set_title(name, fontsize=8)
         ax.set_xlabel("s", fontsize=7)
         ax.tick_params(labelsize=6)
-    axes[0, 0].set_ylabel("root-relative, minus mean (cm)", fontsize=7)
+    axes[0, 0].set_ylabel(ylabel, fontsize=7)
     axes[0, 0].legend(fontsize=6)
     if title:
         fig.suptitle(title, fontsize=9)
@@ -92,19 +88,26 @@ def render_traces(positions: np.ndarray, names: Sequence[str], joints: Sequence[
     plt.close(fig)
 
 
+def render_traces(positions: np.ndarray, names: Sequence[str], joints: Sequence[str], path_png: str, fps: float,
+                  title: Optional[str] = None):
+    """Root-relative x, y, z of the named joints against time (s), one panel per joint: shows waving and
+    stepping that a strip of 8 frames cannot (a wave period is ~10 frames)."""
+    P = np.asarray(positions, dtype=np.float64)
+    t = np.arange(P.shape[0]) / fps
+
+    def draw(ax, j):
+        rel = P[:, j] - P[:, 0]
+        for k, (axis, col) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
+            ax.plot(t, 100 * (rel[:, k] - rel[:, k].mean()), color=col, lw=1, label=axis)
+
+    _joint_panels(names, joints, path_png, 3.2, "root-relative, minus mean (cm)", title, draw)
+
+
 def render_edit_traces(before: np.ndarray, after: np.ndarray, names: Sequence[str], joints: Sequence[str],
                        path_png: str, fps: float, title: Optional[str] = None, labels=("unedited", "edited")):
     """Before / after an edit (the paper's Fig. 4 as joint traces): per joint, its root-relative trajectory
     along the unedited motion's largest-variance axis, both motions on the same axes (cm against s)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(joints), figsize=(3.4 * len(joints), 2.6), squeeze=False, sharey=True)
-    for ax, name in zip(axes[0], joints):
-        if name not in names:
-            raise ValueError("unknown joint %r (the motion has %s)" % (name, ", ".join(names)))
-        j = list(names).index(name)
+    def draw(ax, j):
         rel0 = before[:, j] - before[:, 0]
         rel1 = after[:, j] - after[:, 0]
         _, v = np.linalg.eigh(np.cov((rel0 - rel0.mean(0)).T))
@@ -112,16 +115,8 @@ def render_edit_traces(before: np.ndarray, after: np.ndarray, names: Sequence[st
         for rel, lab, col in ((rel0, labels[0], "0.5"), (rel1, labels[1], "tab:red")):
             sig = (rel - rel0.mean(0)) @ axis
             ax.plot(np.arange(len(sig)) / fps, 100 * sig, color=col, lw=1.2, label=lab)
-        ax.set_title(name, fontsize=8)
-        ax.set_xlabel("s", fontsize=7)
-        ax.tick_params(labelsize=6)
-    axes[0, 0].set_ylabel("root-relative, main axis (cm)", fontsize=7)
-    axes[0, 0].legend(fontsize=6)
-    if title:
-        fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path_png, dpi=80)
-    plt.close(fig)
+
+    _joint_panels(names, joints, path_png, 3.4, "root-relative, main axis (cm)", title, draw)
 
 
 def _positions(m):
