@@ -5,3 +5,6 @@ set_target_properties(bench_kernels PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJEC
 add_executable(bench_aits bench_aits.cpp)  # AITS of the whole pipeline (docs/performance.md, scripts/bench_aits.sh)
 target_link_libraries(bench_aits PRIVATE bpc_cxx bpc_warnings)
 set_target_properties(bench_aits PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+add_executable(bench_long bench_long.cpp)  # long motions: time against length (docs/long_motion.md)
+target_link_libraries(bench_long PRIVATE bpc_cxx bpc_warnings)
+set_target_properties(bench_long PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

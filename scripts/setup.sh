@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs bpc's build dependencies (Debian/Ubuntu apt packages) when they are missing.
 #   ./scripts/setup.sh            C++ build + tests + benchmarks
-#   ./scripts/setup.sh --python   also the Python reference / training stack (torch, numpy, matplotlib)
+#   ./scripts/setup.sh --python   also the Python reference / training stack (torch, numpy, matplotlib) and
+#                                 WordNet (wordnet-base: tools/bpc_ref/wordmap.py, the word map of a model)
 # Idempotent: returns at once when everything is installed. Uses sudo only when not root.
 set -euo pipefail
 
@@ -9,8 +10,8 @@ packages=(build-essential cmake libeigen3-dev libglm-dev nlohmann-json3-dev libg
           libbenchmark-dev zlib1g-dev)
 for arg in "$@"; do
   case "$arg" in
-    --python) packages+=(python3-torch python3-numpy libopenblas0-pthread python3-matplotlib) ;;
-    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    --python) packages+=(python3-torch python3-numpy libopenblas0-pthread python3-matplotlib wordnet-base) ;;
+    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
     *) echo "setup.sh: unknown option $arg (use --python or --help)" >&2; exit 2 ;;
   esac
 done

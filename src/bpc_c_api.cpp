@@ -163,9 +163,16 @@ void log_loaded(const bpc_model& m) {
 }
 void warn_unknown_words(const bpc::Model& m, const std::string& text) {
   if (!logging()) return;
+  const bpc::TextReading r = m.read_text(text);
+  for (const auto& mw : r.mapped) log_message(BPC_LOG_INFO, "mapped " + mw.first + " -> " + mw.second);
   std::string list;
-  for (const auto& w : m.unknown_words(text)) list += (list.empty() ? "" : ", ") + w;
+  for (const auto& w : r.unknown) list += (list.empty() ? "" : ", ") + w;
   if (!list.empty()) log_message(BPC_LOG_WARNING, "unknown words generated as <unk>: " + list);
+}
+std::string mappings_string(const bpc::TextReading& r) {
+  std::string list;
+  for (const auto& mw : r.mapped) list += (list.empty() ? "" : " ") + mw.first + "->" + mw.second;
+  return list;
 }
 
 // Copies `s` with its NUL into out[capacity]; BPC_ERR_BUFFER_TOO_SMALL when it does not fit.
@@ -264,6 +271,7 @@ bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info) {
     i.manifold_width = m.manifold_width();
     i.n_components = static_cast<int>(m.components().size());
     i.frames_per_token = m.frames_per_token();
+    i.max_frames_windowed = m.frames_per_token() > 0 ? bpc::kMaxLongFrames : m.max_frames();
     *info = i;
     return BPC_OK;
   });
@@ -338,8 +346,29 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
     const bpc::Model& m = ctx->ctx.model();
     const bpc_generate_params& c = *params;
     bpc::GenerateParams& p = ctx->params;  // scratch: every field is set below, before use
-    if (!c.text_embedding && !c.text)
-      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: neither text nor text_embedding given (both NULL)");
+    if (!c.text_embedding && !c.text && !c.timeline)
+      return set_error(BPC_ERR_INVALID_ARGUMENT,
+                       "bpc_generate: neither text nor text_embedding nor timeline given (all NULL)");
+    if (c.timeline && (c.text || c.text_embedding))
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: give either text / text_embedding or a timeline, not both");
+    if (c.timeline && (c.n_timeline < 1 || c.n_timeline > 100000))
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: n_timeline is " + std::to_string(c.n_timeline) +
+                                                     " (1 .. 100000 segments with a timeline)");
+    if (!c.timeline && c.n_timeline != 0)
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: n_timeline is " + std::to_string(c.n_timeline) +
+                                                     " but timeline is NULL");
+    p.timeline.clear();
+    for (int i = 0; c.timeline && i < c.n_timeline; ++i) {
+      if (!c.timeline[i].text)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: timeline[" + std::to_string(i) + "].text is NULL");
+      bpc::TimelineSegment seg;
+      seg.start_frame = c.timeline[i].start_frame;
+      seg.text = text_from_c(c.timeline[i].text, "bpc_generate");
+      p.timeline.push_back(std::move(seg));
+    }
+    p.overlap_frames = c.overlap_frames;
+    p.transition_frames = c.transition_frames;
+    p.inpaint = true;
     p.sampler = to_kind(enum_int(c.sampler));
     if (!m.has_sampler(p.sampler))
       return set_error(BPC_ERR_UNSUPPORTED, std::string("bpc_generate: the model has no ") +
@@ -352,7 +381,10 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
     p.guidance = c.guidance < 0 ? std::nullopt : std::optional<double>(c.guidance);
     if (std::isnan(c.strength)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: strength is NaN");
     p.strength = c.strength < 0 ? std::nullopt : std::optional<double>(c.strength);
-    if (c.text_embedding) {
+    if (c.timeline) {
+      p.embedding.resize(0, 0);
+      p.text.clear();
+    } else if (c.text_embedding) {
       if (c.text_embedding_size != m.text_dim())
         return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: text_embedding_size is " +
                                                        std::to_string(c.text_embedding_size) + ", the model takes " +
@@ -364,6 +396,9 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.embedding.resize(0, 0);
       p.text = text_from_c(c.text, "bpc_generate");
     }
+    if (c.initial_noise && (c.timeline || c.n_frames > m.max_frames()))
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: initial_noise is for single-window generations (n_frames <= " +
+                                                     std::to_string(m.max_frames()) + ", no timeline)");
     if (c.initial_noise) {
       const int tokens = m.latent_tokens(c.n_frames);  // throws (invalid argument) for n_frames out of range
       const int n = tokens * m.latent_dim();
@@ -404,7 +439,10 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.control.resize(0, 0);
     }
     ctx->ctx.generate(p);
-    if (!c.text_embedding) warn_unknown_words(m, p.text);
+    if (c.timeline)
+      for (const auto& seg : p.timeline) warn_unknown_words(m, seg.text);
+    else if (!c.text_embedding)
+      warn_unknown_words(m, p.text);
     return BPC_OK;
   });
 }
@@ -573,6 +611,33 @@ bpc_status bpc_text_unknown_words(const bpc_model* model, const char* text, char
     if (n_words) *n_words = static_cast<int>(words.size());
     if (size) *size = list.size() + 1;
     return out ? copy_string(list, out, capacity, "bpc_text_unknown_words") : BPC_OK;
+  });
+}
+
+bpc_status bpc_text_read(const bpc_model* model, const char* text, char* out, size_t capacity, int* n_mapped,
+                         int* n_known, size_t* size) {
+  BPC_REQUIRE(model, "bpc_text_read", "model");
+  BPC_REQUIRE(text, "bpc_text_read", "text");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::TextReading r = model->model.read_text(text_from_c(text, "bpc_text_read"));
+    const std::string read = r.text();
+    if (n_mapped) *n_mapped = static_cast<int>(r.mapped.size());
+    if (n_known) *n_known = r.known;
+    if (size) *size = read.size() + 1;
+    return out ? copy_string(read, out, capacity, "bpc_text_read") : BPC_OK;
+  });
+}
+
+bpc_status bpc_text_mappings(const bpc_model* model, const char* text, char* out, size_t capacity, int* n,
+                             size_t* size) {
+  BPC_REQUIRE(model, "bpc_text_mappings", "model");
+  BPC_REQUIRE(text, "bpc_text_mappings", "text");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::TextReading r = model->model.read_text(text_from_c(text, "bpc_text_mappings"));
+    const std::string list = mappings_string(r);
+    if (n) *n = static_cast<int>(r.mapped.size());
+    if (size) *size = list.size() + 1;
+    return out ? copy_string(list, out, capacity, "bpc_text_mappings") : BPC_OK;
   });
 }
 

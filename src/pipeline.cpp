@@ -17,6 +17,7 @@
 #include <fstream>
 #include <map>
 #include <new>
+#include <unordered_map>
 
 #if defined(__unix__) || defined(__APPLE__)
 #include <dlfcn.h>
@@ -222,7 +223,7 @@ struct ContextImpl {
   model::PhaseExtractor::Workspace pe;
   SamplerScratch ss;
   std::vector<Mat> res;
-  Mat emb, zero, z, control;
+  Mat emb, zero, z, zin, control;
   Motion last;
   Motion next;  // a generation goes here first; it becomes `last` only when it succeeded
   bool has_last = false;
@@ -356,6 +357,30 @@ Model Model::load(const std::string& dir_in) {
     m->vocab = model::Vocabulary::from_json(meta.json().at("vocabulary"));
   } catch (const Error& e) {
     fail(where, ": model.json: ", e.what());
+  }
+
+  // The word map (optional): words outside the vocabulary -> vocabulary words (tools/bpc_ref/wordmap.py).
+  {
+    const std::string wm_path = dir + "/word_map.json";
+    std::error_code ec;
+    if (std::filesystem::exists(wm_path, ec)) {
+      const std::string what = where + ": word map '" + wm_path + "'";
+      const Config wm = Config::load(detail::model_file_path(dir, "word_map.json", what));
+      BPC_CHECK(wm.string_or("format", "") == "bpc-word-map", what, ": \"format\" is not \"bpc-word-map\"");
+      const std::int64_t wv = wm.at_int("format_version");
+      BPC_CHECK(wv == 1, what, ": format_version ", wv, " is not supported (this library reads 1)");
+      BPC_CHECK(wm.has("map") && wm.json().at("map").is_object(), what, ": no \"map\" object");
+      std::unordered_map<std::string, std::string> map;
+      for (auto it = wm.json().at("map").begin(); it != wm.json().at("map").end(); ++it) {
+        BPC_CHECK(it.value().is_string(), what, ": entry '", it.key(), "' is not a string");
+        map.emplace(it.key(), it.value().get<std::string>());
+      }
+      try {
+        m->vocab.set_word_map(std::move(map));
+      } catch (const Error& e) {
+        fail(what, ": ", e.what(), " (regenerate it for this vocabulary: python3 -m bpc_ref.wordmap MODEL_DIR)");
+      }
+    }
   }
 
   // Components.
@@ -594,6 +619,29 @@ std::vector<std::string> Model::unknown_words(const std::string& text) const {
   return impl_->vocab.encode(text, max_words()).unknown;
 }
 
+namespace {
+TextReading reading_of(model::Vocabulary::Encoded&& e) {
+  TextReading r;
+  r.words = std::move(e.read);
+  r.mapped = std::move(e.mapped);
+  r.unknown = std::move(e.unknown);
+  r.known = static_cast<int>(e.known());
+  return r;
+}
+}  // namespace
+
+std::string TextReading::text() const {
+  std::string out;
+  for (const auto& w : words) out += (out.empty() ? "" : " ") + w;
+  return out;
+}
+TextReading Model::read_text(const std::string& text) const {
+  check_text(text, "text");
+  return reading_of(impl_->vocab.encode(text, max_words()));
+}
+const std::vector<std::string>& Model::vocabulary() const { return impl_->vocab.words(); }
+int Model::word_map_size() const { return static_cast<int>(impl_->vocab.word_map().size()); }
+
 std::string Model::to_bvh(const Motion& m) const { return to_bvh(m, false); }
 std::string Model::to_bvh(const Motion& m, bool metres) const {
   BPC_CHECK(m.features.rows() >= 1, "BVH output: empty motion");
@@ -625,11 +673,128 @@ void Model::write_json(const std::string& path, const Motion& m, int indent) con
   write_file_atomic(path, to_json(m, indent), "JSON output");
 }
 
+bool Model::windowed(const GenerateParams& p) const { return !p.timeline.empty() || p.n_frames > max_frames(); }
+
+namespace {
+int round_to(int x, int q) { return (x + q / 2) / q * q; }
+
+// The windows of a windowed generation; every check of its parameters (the caller has checked the rest).
+std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateParams& p) {
+  const int G = model.frames_per_token(), mf = model.max_frames(), n = p.n_frames;
+  if (G <= 0) {
+    BPC_CHECK(p.timeline.empty(), "a timeline needs a model with a time-invariant latent (vae frames_per_token > 0); "
+              "model '", model.dir(), "' has none");
+    fail("n_frames ", n, " is outside [1, ", mf, "] (the model's max_frames; longer motions need a model with a "
+         "time-invariant latent, vae frames_per_token > 0)");
+  }
+  BPC_CHECK(n >= 1 && n <= kMaxLongFrames, "n_frames ", n, " is outside [1, ", kMaxLongFrames, "] (up to the model's max_frames ",
+            mf, " in one window, beyond that window by window)");
+  const int W = mf / G * G;  // a window: whole tokens
+  BPC_CHECK(W >= 4 * G, "windowed generation needs windows of at least 4 latent tokens; the model's max_frames ", mf,
+            " holds ", W / G);
+  BPC_CHECK(p.overlap_frames >= 0 && p.overlap_frames <= kMaxLongFrames, "overlap_frames ", p.overlap_frames,
+            " is outside [0, ", W / 2, "] (0 = the default)");
+  BPC_CHECK(p.transition_frames >= 0 && p.transition_frames <= kMaxLongFrames, "transition_frames ",
+            p.transition_frames, " is outside [0, ", W / 2, "] (0 = the default)");
+  // Defaults: kDefaultOverlapTokens tokens, at most half a window (a model with short windows).
+  const int half_tokens = W / G / 2;
+  const int O = p.overlap_frames == 0 ? std::min(kDefaultOverlapTokens, half_tokens) * G
+                                      : std::max(G, round_to(p.overlap_frames, G));
+  const int TR = p.transition_frames == 0 ? std::max(2, std::min(kDefaultOverlapTokens, half_tokens / 2 * 2)) * G
+                                          : std::max(2 * G, round_to(p.transition_frames, 2 * G));
+  BPC_CHECK(O <= W / 2, "overlap_frames ", p.overlap_frames, " is more than half a window (", W / 2, " frames; ",
+            G, " frames per latent token)");
+  BPC_CHECK(TR <= W / 2, "transition_frames ", p.transition_frames, " is more than half a window (", W / 2, " frames)");
+  BPC_CHECK(p.initial_noise.size() == 0, "initial_noise is for single-window generations (n_frames <= ", mf,
+            ", no timeline); a windowed generation draws each window's noise from the seed");
+  // Segment starts, rounded to tokens.
+  std::vector<int> a;
+  if (p.timeline.empty()) {
+    a.push_back(0);
+  } else {
+    BPC_CHECK(p.text.empty() && p.embedding.size() == 0,
+              "give either a text (or embedding) or a timeline, not both");
+    const double fps = model.fps();
+    for (size_t i = 0; i < p.timeline.size(); ++i) {
+      const TimelineSegment& seg = p.timeline[i];
+      const std::string where = "timeline segment " + std::to_string(i) + " (frame " + std::to_string(seg.start_frame) + ")";
+      BPC_CHECK(seg.start_frame >= 0 && seg.start_frame < n, where, ": start frame ", seg.start_frame,
+                " is outside the motion [0, ", n, ")");
+      BPC_CHECK(i > 0 || seg.start_frame == 0, where, ": the first segment must start at frame 0");
+      BPC_CHECK(i == 0 || seg.start_frame > p.timeline[i - 1].start_frame, where, ": starts before or with segment ",
+                i - 1, " (frame ", p.timeline[i - 1].start_frame, "); starts must increase");
+      if (seg.embedding.size() != 0) {
+        BPC_CHECK(seg.embedding.size() == model.text_dim(), where, ": text embedding has ", seg.embedding.size(),
+                  " values, the model takes ", model.text_dim());
+        BPC_CHECK(seg.embedding.allFinite(), where, ": text embedding contains NaN or infinity");
+      } else {
+        BPC_CHECK(!seg.text.empty(), where, ": empty text");
+        try {
+          check_text(seg.text, "text");
+          model::TextEncoder::check_known(model.impl().vocab.encode(seg.text, model.max_words()), seg.text);
+        } catch (const Error& e) {
+          fail(where, ": ", e.what());
+        }
+      }
+      a.push_back(round_to(seg.start_frame, G));
+    }
+    for (size_t i = 1; i < a.size(); ++i) {
+      const int end = i + 1 < a.size() ? a[i + 1] : n;
+      const int len_prev = a[i] - a[i - 1];
+      BPC_CHECK(len_prev >= TR, "timeline segment ", i - 1, " (frame ", p.timeline[i - 1].start_frame, ") is ", len_prev,
+                " frames long (starts rounded to ", G, "-frame tokens), shorter than the transition (", TR, " frames, ",
+                TR / fps, " s)");
+      BPC_CHECK(end - a[i] >= TR, "timeline segment ", i, " (frame ", p.timeline[i].start_frame, ") is ", end - a[i],
+                " frames long (to ", i + 1 < a.size() ? "the next segment" : "the end of the motion", "), shorter than the transition (",
+                TR, " frames, ", TR / fps, " s)");
+    }
+  }
+  // Windows: segment i covers [a_i - TR/2, a_{i+1} + TR/2) (the motion's ends without the half transitions).
+  std::vector<WindowPlan> plan;
+  const int h = TR / 2;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const int r0 = i == 0 ? 0 : a[i] - h, r1 = i + 1 == a.size() ? n : a[i + 1] + h;
+    int s = r0;
+    for (bool first = true;; first = false) {
+      WindowPlan w;
+      w.start = s;
+      w.frames = std::min(W, r1 - s);
+      w.segment = static_cast<int>(i);
+      if (!first) {
+        w.overlap = w.inpainted = O;
+      } else if (i > 0) {
+        w.overlap = TR;
+        w.inpainted = h / G * G;  // the previous text's half of the transition
+      }
+      plan.push_back(w);
+      if (s + w.frames >= r1) break;
+      s += w.frames - O;
+    }
+  }
+  return plan;
+}
+}  // namespace
+
+std::vector<WindowPlan> Model::plan_windows(const GenerateParams& p) const {
+  validate(p);
+  BPC_CHECK(windowed(p), "plan_windows: ", p.n_frames, " frames without a timeline are one window (n_frames <= ",
+            max_frames(), ")");
+  return plan_windows_checked(*this, p);
+}
+
 void Model::validate(const GenerateParams& p) const {
   const ModelImpl& m = *impl_;
   const char* sname = sampler_kind_name(p.sampler);
-  BPC_CHECK(p.n_frames >= 1 && p.n_frames <= max_frames(), "n_frames ", p.n_frames, " is outside [1, ", max_frames(),
-            "] (the model's max_frames)");
+  const bool win = windowed(p);
+  if (win) {
+    plan_windows_checked(*this, p);
+  } else if (frames_per_token() > 0) {
+    BPC_CHECK(p.n_frames >= 1 && p.n_frames <= max_frames(), "n_frames ", p.n_frames, " is outside [1, ",
+              kMaxLongFrames, "] (up to the model's max_frames ", max_frames(), " in one window, beyond that window by window)");
+  } else {
+    BPC_CHECK(p.n_frames >= 1 && p.n_frames <= max_frames(), "n_frames ", p.n_frames, " is outside [1, ", max_frames(),
+              "] (the model's max_frames)");
+  }
   if (!has_sampler(p.sampler)) {
     std::string have;
     for (SamplerKind k : {SamplerKind::LCM, SamplerKind::DDIM, SamplerKind::Flow})
@@ -659,13 +824,16 @@ void Model::validate(const GenerateParams& p) const {
   const double fmax = std::numeric_limits<float>::max();
   BPC_CHECK(std::isfinite(guidance_for(p)) && std::abs(guidance_for(p)) <= fmax,
             "guidance must be finite (within float range), got ", guidance_for(p));
-  if (p.embedding.size() != 0) {
+  if (!p.timeline.empty()) {
+    // checked by plan_windows_checked
+  } else if (p.embedding.size() != 0) {
     BPC_CHECK(p.embedding.size() == text_dim(), "text embedding has ", p.embedding.size(), " values, the model takes ",
               text_dim());
     BPC_CHECK(p.embedding.allFinite(), "text embedding contains NaN or infinity");
   } else {
     BPC_CHECK(!p.text.empty(), "no text and no text embedding given");
     check_text(p.text, "text");
+    model::TextEncoder::check_known(m.vocab.encode(p.text, max_words()), p.text);
   }
   if (p.control.size() != 0) {
     BPC_CHECK(has_control(p.sampler), "the model has no Phase ControlNet for the ", sname, " sampler");
@@ -677,7 +845,7 @@ void Model::validate(const GenerateParams& p) const {
   const double strength = p.strength ? *p.strength : m.defaults.control_strength;
   BPC_CHECK(std::isfinite(strength) && std::abs(strength) <= fmax,
             "control strength must be finite (within float range), got ", strength);
-  if (p.initial_noise.size() != 0) {
+  if (p.initial_noise.size() != 0 && !win) {
     const int n = latent_tokens(p.n_frames);
     BPC_CHECK(p.initial_noise.size() == n * latent_dim(), "initial noise has ", p.initial_noise.size(),
               " values, the latent of ", p.n_frames, " frames is [", n, ", ", latent_dim(), "]");
@@ -704,23 +872,198 @@ void Context::set_progress(ProgressFn fn) { impl_->progress = std::move(fn); }
 const Motion& Context::last() const { return impl_->last; }
 bool Context::has_last() const { return impl_->has_last; }
 
-Mat Context::embed(const std::string& text, std::vector<std::string>* unknown) {
+Mat Context::embed(const std::string& text, TextReading* reading) {
   const ModelImpl& m = *impl_->model.impl_;
   check_text(text, "text");
   const detail::ThreadScope threads(impl_->threads);
   Mat emb;
-  auto u = m.text.embed(m.vocab, text, emb, impl_->te);
-  if (unknown) *unknown = std::move(u);
+  auto e = m.text.embed(m.vocab, text, emb, impl_->te);
+  if (reading) *reading = reading_of(std::move(e));
+  return emb;
+}
+Mat Context::embed(const std::string& text, std::vector<std::string>* unknown) {
+  TextReading r;
+  Mat emb = embed(text, &r);
+  if (unknown) *unknown = std::move(r.unknown);
   return emb;
 }
 
 namespace detail {
+
+// The latent tokens a window conditions on (latent inpainting): rows [0, n) of the window's latent are known
+// (`known`, normalised latent); at each sampler call they are replaced by `known` noised to the call's level
+// with the window's own initial noise `eps` (DDPM: sqrt(abar_t) x + sqrt(1 - abar_t) eps; flow:
+// (1 - t) x + t eps), and set to `known` after the last step.
+struct Inpaint {
+  int n = 0;
+  Mat known, eps;
+};
+
+// One sampler run on c.z (z_T in, the normalised latent out) with embedding `emb` and, when `cn`, the control
+// embedding in c.control. `step` counts the conditional evaluations over the whole generation (progress),
+// `total` is their number.
+void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const model::PhaseControlNet* cn, Rng& rng,
+                 const Inpaint* inp, int& step, int total) {
+  const Model& model = c.model;
+  const ModelImpl& m = model.impl();
+  const int k = detail::kind_index(p.sampler);
+  const model::Denoiser& den = *m.den[k];
+  const double strength = p.strength ? *p.strength : m.defaults.control_strength;
+  const double guidance = model.guidance_for(p);
+  const int steps = model.steps_for(p);
+  const bool flow = p.sampler == SamplerKind::Flow;
+  const std::optional<double> w = p.sampler == SamplerKind::LCM ? std::optional<double>(guidance) : std::nullopt;
+  auto report = [&](int done) {
+    if (c.progress && !c.progress(done, total))
+      throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(done) + " of " +
+                      std::to_string(total));
+  };
+  auto predict = [&](const Mat& z, double t, bool conditional, Mat& out) {
+    if (conditional) report(step++);
+    const Mat& e = conditional ? emb : c.zero;
+    const double tv = flow ? m.flow_scale * t : t;
+    const Mat* zin = &z;
+    if (inp && inp->n > 0) {
+      double a, b;
+      if (flow) {
+        a = 1.0 - t, b = t;
+      } else {
+        const double ab = m.schedule.abar(static_cast<int>(std::lround(t)));
+        a = std::sqrt(ab), b = std::sqrt(1.0 - ab);
+      }
+      c.zin = z;
+      c.zin.topRows(inp->n) = static_cast<float>(a) * inp->known + static_cast<float>(b) * inp->eps;
+      zin = &c.zin;
+    }
+    const std::vector<Mat>* res = nullptr;
+    if (cn) {
+      cn->residuals(*zin, tv, e, c.control, w, strength, c.res, c.cn);
+      res = &c.res;
+    }
+    den.forward(*zin, tv, e, w, res, out, c.den);
+  };
+  switch (p.sampler) {
+    case SamplerKind::LCM:
+      lcm_sample(predict, c.z, m.schedule, m.lcm_ts.at(steps), rng, &c.ss);
+      break;
+    case SamplerKind::DDIM:
+      ddim_sample(predict, c.z, m.schedule, steps, guidance, m.ddim_offset, &c.ss);
+      break;
+    case SamplerKind::Flow:
+      flow_sample(predict, c.z, steps, guidance, &c.ss);
+      break;
+  }
+  if (inp && inp->n > 0) c.z.topRows(inp->n) = inp->known;
+}
+
+void check_finite_motion(const Motion& out, const Model& model, const GenerateParams& p, bool control) {
+  const double strength = p.strength ? *p.strength : model.defaults().control_strength;
+  BPC_CHECK(out.features.allFinite(), "the generated motion is not finite (NaN or infinity): guidance ",
+            model.guidance_for(p), control ? " or control strength " + std::to_string(strength) : std::string(),
+            " is too large for this model");
+}
+
+// The seed of window k of a windowed generation: the generation's seed for window 0, then a SplitMix64 step.
+std::uint64_t window_seed(std::uint64_t seed, int k) {
+  if (k == 0) return seed;
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(k);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+// A windowed generation (Model::plan_windows) into c.next: each window sampled with its segment's embedding,
+// its first tokens inpainted from the latent made so far, decoded, and cross-faded into the features.
+void generate_windowed_into_next(ContextImpl& c, const GenerateParams& p) {
+  const Model& model = c.model;
+  const ModelImpl& m = model.impl();
+  const std::vector<WindowPlan> plan = model.plan_windows(p);  // validates p
+  const detail::ThreadScope threads(c.threads);
+  const int td = model.text_dim(), ld = model.latent_dim(), G = model.frames_per_token(), D = model.n_features();
+  const int n = p.n_frames, n_tok = (n + G - 1) / G;
+  // One embedding per segment (a plain long motion: one segment).
+  std::vector<Mat> embs;
+  if (p.timeline.empty()) {
+    embs.emplace_back();
+    if (p.embedding.size() != 0)
+      embs[0] = p.embedding;
+    else
+      m.text.embed(m.vocab, p.text, embs[0], c.te);
+  } else {
+    for (const auto& seg : p.timeline) {
+      embs.emplace_back();
+      if (seg.embedding.size() != 0)
+        embs.back() = seg.embedding;
+      else
+        m.text.embed(m.vocab, seg.text, embs.back(), c.te);
+    }
+  }
+  c.zero.setZero(1, td);
+  const int k = detail::kind_index(p.sampler);
+  const model::PhaseControlNet* cn = p.control.size() != 0 ? m.cn[k].get() : nullptr;
+  const int steps = model.steps_for(p);
+  const int total = steps * static_cast<int>(plan.size());
+  Mat zg = Mat::Zero(n_tok, ld);  // the normalised latent of the whole motion, token g = frames [g G, g G + G)
+  Motion& out = c.next;
+  out.features_norm.resize(n, D);
+  out.windows = plan;
+  out.seam_mismatch.clear();
+  Mat f, zd, ctrl;
+  Inpaint inp;
+  int step = 0;
+  for (size_t w = 0; w < plan.size(); ++w) {
+    const WindowPlan& win = plan[w];
+    const int nt = model.latent_tokens(win.frames), g0 = win.start / G;
+    Rng rng(window_seed(p.seed, static_cast<int>(w)));
+    c.z.resize(nt, ld);
+    rng.normal(c.z.data(), static_cast<size_t>(nt) * static_cast<size_t>(ld));
+    inp.n = p.inpaint ? win.inpainted / G : 0;
+    if (inp.n > 0) {
+      inp.known = zg.middleRows(g0, inp.n);
+      inp.eps = c.z.topRows(inp.n);
+    }
+    if (cn) {
+      ctrl = p.control.middleRows(win.start, win.frames);
+      cn->control_embedding(ctrl, c.control, c.cn);
+    }
+    run_sampler(c, p, embs[static_cast<size_t>(win.segment)], cn, rng, &inp, step, total);
+    zg.middleRows(g0, nt) = c.z;
+    zd = c.z;
+    m.vae.denormalise_latent_(zd);
+    m.vae.decode(zd, win.frames, f, c.vae);
+    if (win.overlap > 0) {
+      const double d2 = (f.topRows(win.overlap) - out.features_norm.middleRows(win.start, win.overlap))
+                            .cast<double>()
+                            .squaredNorm();
+      out.seam_mismatch.push_back(std::sqrt(d2 / (static_cast<double>(win.overlap) * D)));
+    }
+    for (int t = 0; t < win.frames; ++t) {
+      const int g = win.start + t;
+      if (t < win.overlap) {  // smoothstep cross-fade from what is there to this window
+        const double x = (t + 0.5) / win.overlap;
+        const float a = static_cast<float>(x * x * (3.0 - 2.0 * x));
+        out.features_norm.row(g) = (1.0f - a) * out.features_norm.row(g) + a * f.row(t);
+      } else {
+        out.features_norm.row(g) = f.row(t);
+      }
+    }
+  }
+  if (c.progress && !c.progress(total, total))
+    throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(total) + " of " +
+                    std::to_string(total));
+  out.features.resize(n, D);
+  out.features.array() = (out.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();
+  out.fps = model.fps();
+  out.foot_lock = p.foot_lock;
+  check_finite_motion(out, model, p, cn != nullptr);
+}
 
 // Generates the features of `p` into c.next; c.last is not touched (a failed call leaves the context's motion
 // as it was).
 void generate_into_next(ContextImpl& c, const GenerateParams& p) {
   const Model& model = c.model;
   const ModelImpl& m = model.impl();
+  if (model.windowed(p)) return generate_windowed_into_next(c, p);
   model.validate(p);  // every size is checked before any buffer is resized
   const detail::ThreadScope threads(c.threads);
   // n latent tokens for the requested length (n_latent unless the VAE's frames_per_token is set).
@@ -738,53 +1081,24 @@ void generate_into_next(ContextImpl& c, const GenerateParams& p) {
   if (p.initial_noise.size() != 0) std::memcpy(c.z.data(), p.initial_noise.data(), sizeof(float) * static_cast<size_t>(n * ld));
 
   const int k = detail::kind_index(p.sampler);
-  const model::Denoiser& den = *m.den[k];
   const model::PhaseControlNet* cn = p.control.size() != 0 ? m.cn[k].get() : nullptr;
-  const double strength = p.strength ? *p.strength : m.defaults.control_strength;
-  const double guidance = model.guidance_for(p);
   const int steps = model.steps_for(p);
   if (cn) cn->control_embedding(p.control, c.control, c.cn);
-  const bool flow = p.sampler == SamplerKind::Flow;
-  const std::optional<double> w = p.sampler == SamplerKind::LCM ? std::optional<double>(guidance) : std::nullopt;
-
   int step = 0;  // conditional evaluations so far: one per sampler step
-  auto report = [&](int done) {
-    if (c.progress && !c.progress(done, steps))
-      throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(done) + " of " +
-                      std::to_string(steps));
-  };
-  auto predict = [&](const Mat& z, double t, bool conditional, Mat& out) {
-    if (conditional) report(step++);
-    const Mat& emb = conditional ? c.emb : c.zero;
-    const double tv = flow ? m.flow_scale * t : t;
-    const std::vector<Mat>* res = nullptr;
-    if (cn) {
-      cn->residuals(z, tv, emb, c.control, w, strength, c.res, c.cn);
-      res = &c.res;
-    }
-    den.forward(z, tv, emb, w, res, out, c.den);
-  };
-  switch (p.sampler) {
-    case SamplerKind::LCM:
-      lcm_sample(predict, c.z, m.schedule, m.lcm_ts.at(steps), rng, &c.ss);
-      break;
-    case SamplerKind::DDIM:
-      ddim_sample(predict, c.z, m.schedule, steps, guidance, m.ddim_offset, &c.ss);
-      break;
-    case SamplerKind::Flow:
-      flow_sample(predict, c.z, steps, guidance, &c.ss);
-      break;
-  }
-  report(steps);  // the last chance to cancel: the previous motion is still intact
+  run_sampler(c, p, c.emb, cn, rng, nullptr, step, steps);
+  if (c.progress && !c.progress(steps, steps))  // the last chance to cancel: the previous motion is still intact
+    throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(steps) + " of " +
+                    std::to_string(steps));
   m.vae.denormalise_latent_(c.z);
   Motion& out = c.next;
+  out.windows.clear();
+  out.seam_mismatch.clear();
   m.vae.decode(c.z, p.n_frames, out.features_norm, c.vae);
   out.features.resize(out.features_norm.rows(), out.features_norm.cols());
   out.features.array() = (out.features_norm.array().rowwise() * m.std_.array()).rowwise() + m.mean.array();
   out.fps = model.fps();
   out.foot_lock = p.foot_lock;
-  BPC_CHECK(out.features.allFinite(), "the generated motion is not finite (NaN or infinity): guidance ", guidance,
-            cn ? " or control strength " + std::to_string(strength) : std::string(), " is too large for this model");
+  check_finite_motion(out, model, p, cn != nullptr);
 }
 
 // A buffer of `like`'s size for `m`, allocated aside first (Eigen's resize frees before it allocates).

@@ -31,7 +31,9 @@ bpc_add_test_binary(bpc_thread_tests test_threads.cpp)  # the tsan preset's test
 # (scripts/setup.sh --python installs them); the C++ tests never need Python.
 set(BPC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python interpreter with torch and numpy for the reference tests")
 execute_process(COMMAND ${BPC_PYTHON} -c "import torch, numpy" RESULT_VARIABLE BPC_PY_STATUS OUTPUT_QUIET ERROR_QUIET)
+set(BPC_PYTHON_OK OFF)
 if(BPC_PY_STATUS EQUAL 0)
+  set(BPC_PYTHON_OK ON)
   add_test(NAME python_reference
            COMMAND ${BPC_PYTHON} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
@@ -41,6 +43,7 @@ else()
   message(STATUS "bpc: Python reference tests skipped (${BPC_PYTHON} lacks torch/numpy; scripts/setup.sh --python)")
 endif()
 include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)
+include(test_authoring.cmake)  # issue 14: word map, long motions, text timelines (shipped model)
 include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
 include(test_gltf.cmake)  # issue #13: glTF / GLB / metres BVH, the Khronos validator, Blender import
 include(test_packaging.cmake)  # issue #13: install + consumers (packaging_install), shared_exports, c_header_strict

@@ -5,12 +5,14 @@
 #      c_api           (test_c_api.c compiled as C99 with -Wall -Wextra -pedantic, linked and run)
 #      cli_*           (the bpc program: good and bad input, exit status and message checked)
 # 2. run as a script (cmake -DCLI=... -DARGS=a|b|c -DEXPECT_RC=n -DEXPECT_RE=regex -P test_cli.cmake): runs one
-#    CLI case. ARGS separates arguments with '|'. Optional: -DSET_MODEL_ENV=dir (sets $BPC_MODEL),
+#    CLI case. ARGS separates arguments with '|'; %SEMI% in ARGS is a ';' inside an argument.
+#    Optional: -DSET_MODEL_ENV=dir (sets $BPC_MODEL),
 #    -DUNSET_MODEL_ENV=1, -DCOPY_FROM=src -DCOPY_TO=dst (a scratch input), -DWRITE_BAD_BVH=path (a malformed
 #    BVH), -DUNCHANGED=path (the file's SHA-256 must be the same after the run), -DEXISTS=path (must exist),
 #    -DCOPY_DIR_FROM=dir -DCOPY_DIR_TO=dir (a scratch copy of a folder, e.g. a model directory).
 if(CMAKE_SCRIPT_MODE_FILE)
   string(REPLACE "|" ";" args "${ARGS}")
+  string(REPLACE "%SEMI%" "\\;" args "${args}")  # a literal ';' inside an argument (bpc generate --timeline)
   if(DEFINED SET_MODEL_ENV)
     set(ENV{BPC_MODEL} "${SET_MODEL_ENV}")
   endif()
@@ -55,14 +57,18 @@ else()
   bpc_add_test_binary(bpc_api_tests test_pipeline.cpp test_shipped.cpp)
 
   # ---- the C API from C ----
-  add_executable(bpc_c_api_test test_c_api.c)
-  target_link_libraries(bpc_c_api_test PRIVATE bpc)
-  set_target_properties(bpc_c_api_test PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
-    LINKER_LANGUAGE CXX)
-  target_compile_options(bpc_c_api_test PRIVATE -Wall -Wextra -pedantic -Werror)
-  target_compile_definitions(bpc_c_api_test PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
-  add_test(NAME c_api COMMAND bpc_c_api_test WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
-  set_tests_properties(c_api PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+  # bpc_add_c99_test(test target source workdir): a C99 test program (-Wall -Wextra -pedantic -Werror) run by ctest
+  function(bpc_add_c99_test test target source workdir)
+    add_executable(${target} ${source})
+    target_link_libraries(${target} PRIVATE bpc)
+    set_target_properties(${target} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+      LINKER_LANGUAGE CXX)
+    target_compile_options(${target} PRIVATE -Wall -Wextra -pedantic -Werror)
+    target_compile_definitions(${target} PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
+    add_test(NAME ${test} COMMAND ${target} WORKING_DIRECTORY ${workdir})
+    set_tests_properties(${test} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+  endfunction()
+  bpc_add_c99_test(c_api bpc_c_api_test test_c_api.c ${CMAKE_CURRENT_BINARY_DIR})
 
   # ---- the CLI ----
   set(_m ${BPC_DATA_DIR}/test_model)

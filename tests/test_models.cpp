@@ -329,11 +329,51 @@ TEST(GoldenModels, Tokenizer) {
   TextEncoder te(config_of(g), g.weights());
   TextEncoder::Workspace ws;
   Mat emb;
-  const auto unknown = te.embed(vocab, "The person MOONWALKS", emb, ws);
+  const auto unknown = te.embed(vocab, "The person MOONWALKS", emb, ws).unknown;
   EXPECT_EQ(unknown, std::vector<std::string>{"moonwalks"});
   EXPECT_EQ(emb.rows(), 1);
   EXPECT_EQ(emb.cols(), 12);
   EXPECT_THROW(te.embed(vocab, "", emb, ws), Error);
+  // A text in which no word is known is refused (it would give a generic motion).
+  try {
+    te.embed(vocab, "qwerty zorble", emb, ws);
+    ADD_FAILURE() << "no error for a text without known words";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("text 'qwerty zorble': no word is known to the model (unknown: qwerty, zorble)"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+// The word map: words outside the vocabulary read as vocabulary words; every entry is checked.
+TEST(Vocabulary, WordMap) {
+  Vocabulary v({"<pad>", "<unk>", "a", "person", "runs", "walks"});
+  v.set_word_map({{"jogging", "runs"}, {"strolls", "walks"}});
+  const auto e = v.encode("A person jogging, strolls and qwerty", 10);
+  EXPECT_EQ(e.ids, (std::vector<std::int64_t>{2, 3, 4, 5, Vocabulary::UNK, Vocabulary::UNK}));
+  EXPECT_EQ(e.read, (std::vector<std::string>{"a", "person", "runs", "walks", "<unk>", "<unk>"}));
+  ASSERT_EQ(e.mapped.size(), 2u);
+  EXPECT_EQ(e.mapped[0], (std::pair<std::string, std::string>{"jogging", "runs"}));
+  EXPECT_EQ(e.mapped[1], (std::pair<std::string, std::string>{"strolls", "walks"}));
+  EXPECT_EQ(e.unknown, (std::vector<std::string>{"and", "qwerty"}));
+  EXPECT_EQ(e.known(), 4);
+  EXPECT_EQ(v.encode("jogging", 10).known(), 1);  // a mapped word alone is known
+  EXPECT_EQ(v.encode("qwerty", 10).known(), 0);
+  auto err = [&](std::unordered_map<std::string, std::string> m) {
+    try {
+      v.set_word_map(std::move(m));
+    } catch (const Error& ex) {
+      return std::string(ex.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(err({{"jog", "flies"}}).find("word map: 'jog' -> 'flies': the target is not a word of the vocabulary"),
+            std::string::npos);
+  EXPECT_NE(err({{"jog", "<unk>"}}).find("the target is not a word"), std::string::npos);
+  EXPECT_NE(err({{"runs", "walks"}}).find("'runs' is in the vocabulary"), std::string::npos);
+  EXPECT_NE(err({{"two words", "walks"}}).find("key 'two words' is not a word"), std::string::npos);
+  EXPECT_NE(err({{"", "walks"}}).find("is not a word"), std::string::npos);
+  EXPECT_EQ(v.word_map().size(), 2u);  // a failed set keeps the previous map
 }
 
 // ============================================================================================ Denoiser

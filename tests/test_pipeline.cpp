@@ -392,6 +392,232 @@ TEST(Pipeline, FramesPerTokenMismatchIsALoadError) {
   std::filesystem::remove_all(d);
 }
 
+// ---- text a user writes: the word map (word_map.json) --------------------------------------------------------
+
+namespace {
+// A scratch copy of the test model with a word_map.json of `map_json` (nothing written when empty).
+std::string model_with_word_map(const std::string& tag, const std::string& map_json) {
+  const std::string d = model_copy(tag, [](nlohmann::json&) {});
+  if (!map_json.empty()) std::ofstream(d + "/word_map.json") << map_json;
+  return d;
+}
+}  // namespace
+
+TEST(Pipeline, WordMapMapsReportsAndRefuses) {
+  const std::string d = model_with_word_map(
+      "wordmap", R"({"format": "bpc-word-map", "format_version": 1, "map": {"jogging": "runs", "strolls": "walks"}})");
+  const Model model = Model::load(d);
+  EXPECT_EQ(model.word_map_size(), 2);
+  EXPECT_EQ(test_model().word_map_size(), 0);  // a model without word_map.json loads as before
+  const TextReading r = model.read_text("A person jogging, then strolls");
+  EXPECT_EQ(r.text(), "a person runs <unk> walks");
+  ASSERT_EQ(r.mapped.size(), 2u);
+  EXPECT_EQ(r.mapped[0].first, "jogging");
+  EXPECT_EQ(r.mapped[0].second, "runs");
+  EXPECT_EQ(r.unknown, std::vector<std::string>{"then"});
+  EXPECT_EQ(r.known, 4);
+  EXPECT_EQ(model.unknown_words("a person jogging then"), std::vector<std::string>{"then"});
+  // The mapped text embeds as the text written with the vocabulary words, bit for bit.
+  Context ctx(model);
+  TextReading er;
+  const Mat e1 = ctx.embed("a person jogging", &er);
+  EXPECT_EQ(er.mapped.size(), 1u);
+  EXPECT_EQ((e1 - ctx.embed("a person runs")).cwiseAbs().maxCoeff(), 0.0f);
+  // No known word: refused by embed, validate and generate (the context keeps its motion).
+  EXPECT_EQ(model.read_text("qwerty zorble").known, 0);
+  expect_error([&] { ctx.embed("qwerty zorble"); }, "text 'qwerty zorble': no word is known to the model");
+  ctx.generate(params(SamplerKind::LCM, 1, 8));
+  const Mat before = ctx.last().features;
+  GenerateParams p = params(SamplerKind::LCM, 1, 8);
+  p.text = "qwerty";
+  expect_error([&] { model.validate(p); }, "no word is known to the model (unknown: qwerty)");
+  expect_error([&] { ctx.generate(p); }, "no word is known to the model (unknown: qwerty)");
+  EXPECT_EQ((ctx.last().features - before).cwiseAbs().maxCoeff(), 0.0f);
+  p.text = "jogging";  // a mapped word alone is known
+  EXPECT_NO_THROW(ctx.generate(p));
+  std::filesystem::remove_all(d);
+}
+
+TEST(Pipeline, BadWordMapIsALoadError) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {R"({"format": "bpc-word-map", "format_version": 1, "map": {"jog": "flies"}})",
+       "word map: 'jog' -> 'flies': the target is not a word of the vocabulary"},
+      {R"({"format": "bpc-word-map", "format_version": 1, "map": {"runs": "walks"}})", "'runs' is in the vocabulary"},
+      {R"({"format": "bpc-word-map", "format_version": 2, "map": {}})", "format_version 2 is not supported"},
+      {R"({"format": "other", "format_version": 1, "map": {}})", "\"format\" is not \"bpc-word-map\""},
+      {R"({"format": "bpc-word-map", "format_version": 1, "map": {"jog": 3}})", "entry 'jog' is not a string"},
+      {R"({"format": "bpc-word-map", "format_version": 1})", "no \"map\" object"},
+      {"{not json", "word_map.json"},
+  };
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const std::string d = model_with_word_map("badmap" + std::to_string(i), cases[i].first);
+    expect_error([&] { Model::load(d); }, cases[i].second);
+    std::filesystem::remove_all(d);
+  }
+}
+
+// ---- long motions and text timelines (windowed generation) --------------------------------------------------
+// fpt_model(): max_frames 64, 16 frames per token -> windows of 64 frames (4 tokens), default overlap and
+// transition 2 tokens (32 frames).
+
+TEST(Pipeline, LongMotionWindowPlan) {
+  const Model& model = fpt_model();
+  GenerateParams p = params(SamplerKind::LCM, 1, 200);
+  ASSERT_TRUE(model.windowed(p));
+  const std::vector<WindowPlan> plan = model.plan_windows(p);
+  // windows every 64 - 32 frames: [0, 64), [32, 96), [64, 128), [96, 160), [128, 192), [160, 200)
+  ASSERT_EQ(plan.size(), 6u);
+  for (size_t k = 0; k < plan.size(); ++k) {
+    EXPECT_EQ(plan[k].start, 32 * static_cast<int>(k));
+    EXPECT_EQ(plan[k].frames, k + 1 < plan.size() ? 64 : 40);
+    EXPECT_EQ(plan[k].overlap, k ? 32 : 0);
+    EXPECT_EQ(plan[k].inpainted, k ? 32 : 0);
+    EXPECT_EQ(plan[k].segment, 0);
+  }
+  p.overlap_frames = 16;  // 1 token: windows every 48 frames
+  EXPECT_EQ(model.plan_windows(p)[1].start, 48);
+  p.overlap_frames = 20;  // rounded to 1 token
+  EXPECT_EQ(model.plan_windows(p)[1].overlap, 16);
+  p.overlap_frames = 48;
+  expect_error([&] { model.plan_windows(p); }, "overlap_frames 48 is more than half a window (32 frames");
+  p.overlap_frames = -1;
+  expect_error([&] { model.validate(p); }, "overlap_frames -1 is outside");
+  p.overlap_frames = 0;
+  p.n_frames = kMaxLongFrames + 1;
+  expect_error([&] { model.validate(p); }, "n_frames 20001 is outside [1, 20000]");
+  p.n_frames = 0;
+  expect_error([&] { model.validate(p); }, "n_frames 0 is outside [1, 20000]");
+  p.n_frames = 100;
+  p.initial_noise = Mat::Zero(4, model.latent_dim());
+  expect_error([&] { model.validate(p); }, "initial_noise is for single-window generations");
+  // Without a time-invariant latent there is no windowed generation.
+  GenerateParams q = params(SamplerKind::LCM, 1, 65);
+  expect_error([&] { test_model().validate(q); }, "n_frames 65 is outside [1, 64] (the model's max_frames");
+  q.n_frames = 64;
+  q.timeline = {{0, kText, {}}};
+  q.text.clear();
+  expect_error([&] { test_model().validate(q); }, "a timeline needs a model with a time-invariant latent");
+}
+
+TEST(Pipeline, LongMotionContinuesTheFirstWindow) {
+  const Model& model = fpt_model();
+  for (SamplerKind k : {SamplerKind::LCM, SamplerKind::DDIM, SamplerKind::Flow}) {
+    Context ctx(model);
+    GenerateParams p = params(k, k == SamplerKind::LCM ? 2 : 4, 200, 3);
+    std::vector<std::pair<int, int>> calls;
+    ctx.set_progress([&](int step, int total) {
+      calls.emplace_back(step, total);
+      return true;
+    });
+    const Motion m = ctx.generate(p);
+    ASSERT_EQ(m.n_frames(), 200);
+    EXPECT_EQ(m.positions.rows(), 200);  // kinematics (and the foot lock) over the whole motion
+    EXPECT_TRUE(m.features.allFinite() && m.positions.allFinite());
+    EXPECT_EQ(m.windows.size(), 6u);
+    ASSERT_EQ(m.seam_mismatch.size(), 5u);
+    const int steps = model.steps_for(p);
+    ASSERT_FALSE(calls.empty());
+    EXPECT_EQ(calls.back(), std::make_pair(6 * steps, 6 * steps));  // progress over every window's steps
+    // The first window is a plain generation of 64 frames with the same seed: until the first overlap the
+    // long motion is that generation, bit for bit.
+    GenerateParams one = p;
+    one.n_frames = 64;
+    const Mat first = ctx.generate_features(one).features_norm;
+    EXPECT_EQ((m.features_norm.topRows(32) - first.topRows(32)).cwiseAbs().maxCoeff(), 0.0f) << sampler_kind_name(k);
+    // Deterministic; and inpainting makes each window agree with the motion before it over their overlap
+    // better than independent windows do.
+    ctx.set_progress({});
+    EXPECT_EQ((ctx.generate_features(p).features_norm - m.features_norm).cwiseAbs().maxCoeff(), 0.0f);
+    p.inpaint = false;
+    const Motion free = ctx.generate_features(p);
+    double with = 0, without = 0;
+    for (size_t i = 0; i < m.seam_mismatch.size(); ++i) with += m.seam_mismatch[i], without += free.seam_mismatch[i];
+    EXPECT_LT(with, without) << sampler_kind_name(k);
+    EXPECT_GT((free.features_norm - m.features_norm).cwiseAbs().maxCoeff(), 0.0f);
+  }
+}
+
+TEST(Pipeline, LongMotionWithControlAndCancel) {
+  const Model& model = fpt_model();
+  Context ctx(model);
+  GenerateParams p = params(SamplerKind::LCM, 1, 150);
+  ctx.generate_features(p);
+  p.control = model.apply_edits(ctx.extract_phase(), std::vector<std::string>{"right_arm.A*=1.5@20:120:5"});
+  ASSERT_EQ(p.control.rows(), 150);
+  const Motion m = ctx.generate(p);
+  EXPECT_EQ(m.n_frames(), 150);
+  EXPECT_TRUE(m.features.allFinite());
+  p.control = p.control.topRows(100);
+  expect_error([&] { ctx.generate(p); }, "control phase has 100 frames, generating 150");
+  p.control.resize(0, 0);
+  ctx.set_progress([](int step, int) { return step < 3; });
+  EXPECT_THROW(ctx.generate(p), Cancelled);
+  EXPECT_EQ((ctx.last().features - m.features).cwiseAbs().maxCoeff(), 0.0f);  // the previous motion stays
+}
+
+TEST(Pipeline, TimelinePlanAndErrors) {
+  const Model& model = fpt_model();
+  GenerateParams p = params(SamplerKind::LCM, 1, 200);
+  p.text.clear();
+  p.timeline = {{0, "a person walks forward", {}}, {70, "a person waves with the right hand", {}}, {130, "runs", {}}};
+  const std::vector<WindowPlan> plan = model.plan_windows(p);
+  // starts rounded to tokens: 0, 64, 128; transitions of 32 frames centred on them
+  ASSERT_GE(plan.size(), 3u);
+  EXPECT_EQ(plan[0].start, 0);
+  EXPECT_EQ(plan[0].segment, 0);
+  int seg1 = -1, seg2 = -1;
+  for (size_t k = 0; k < plan.size(); ++k) {
+    if (plan[k].segment == 1 && seg1 < 0) seg1 = static_cast<int>(k);
+    if (plan[k].segment == 2 && seg2 < 0) seg2 = static_cast<int>(k);
+  }
+  ASSERT_GT(seg1, 0);
+  ASSERT_GT(seg2, seg1);
+  EXPECT_EQ(plan[seg1].start, 64 - 16);
+  EXPECT_EQ(plan[seg1].overlap, 32);
+  EXPECT_EQ(plan[seg1].inpainted, 16);  // the previous text's half
+  EXPECT_EQ(plan[seg2].start, 128 - 16);
+  EXPECT_EQ(plan.back().start + plan.back().frames, 200);
+  for (size_t k = 1; k < plan.size(); ++k)  // every window continues the one before it
+    EXPECT_LT(plan[k].start, plan[k - 1].start + plan[k - 1].frames);
+  Context ctx(model);
+  const Motion m = ctx.generate(p);
+  EXPECT_EQ(m.n_frames(), 200);
+  EXPECT_TRUE(m.positions.allFinite());
+  // Before the first transition the motion is the first text's: a one-text generation up to the transition's end.
+  GenerateParams one = params(SamplerKind::LCM, 1, 64 + 16);
+  one.text = "a person walks forward";
+  const Mat first = ctx.generate_features(one).features_norm;
+  EXPECT_EQ((m.features_norm.topRows(48) - first.topRows(48)).cwiseAbs().maxCoeff(), 0.0f);
+  // Embeddings instead of texts give the same motion.
+  GenerateParams e = p;
+  for (auto& seg : e.timeline) seg.embedding = ctx.embed(seg.text), seg.text.clear();
+  EXPECT_EQ((ctx.generate_features(e).features_norm - m.features_norm).cwiseAbs().maxCoeff(), 0.0f);
+
+  auto bad = [&](std::vector<TimelineSegment> tl, const std::string& msg, int frames = 200) {
+    GenerateParams b = p;
+    b.timeline = std::move(tl);
+    b.n_frames = frames;
+    expect_error([&] { model.validate(b); }, msg);
+  };
+  bad({{10, "walks", {}}}, "timeline segment 0 (frame 10): the first segment must start at frame 0");
+  bad({{0, "walks", {}}, {100, "runs", {}}, {80, "waves", {}}}, "timeline segment 2 (frame 80): starts before or with segment 1");
+  bad({{0, "walks", {}}, {250, "runs", {}}}, "timeline segment 1 (frame 250): start frame 250 is outside the motion [0, 200)");
+  bad({{0, "walks", {}}, {-5, "runs", {}}}, "start frame -5 is outside");
+  bad({{0, "walks", {}}, {100, "", {}}}, "timeline segment 1 (frame 100): empty text");
+  bad({{0, "walks", {}}, {100, "qwerty", {}}}, "timeline segment 1 (frame 100): text 'qwerty': no word is known");
+  bad({{0, "walks", {}}, {20, "runs", {}}}, "timeline segment 0 (frame 0) is 16 frames long");
+  bad({{0, "walks", {}}, {180, "runs", {}}}, "timeline segment 1 (frame 180) is 24 frames long (to the end of the motion)");
+  bad({{0, "walks", Mat::Zero(1, 3)}}, "timeline segment 0 (frame 0): text embedding has 3 values");
+  GenerateParams both = p;
+  both.text = kText;
+  expect_error([&] { model.validate(both); }, "give either a text (or embedding) or a timeline, not both");
+  GenerateParams tr = p;
+  tr.transition_frames = 40;  // rounded to 2 tokens (32 frames)
+  EXPECT_NO_THROW(model.validate(tr));
+  tr.transition_frames = 64;
+  expect_error([&] { model.validate(tr); }, "transition_frames 64 is more than half a window");
+}
+
 TEST(Pipeline, BvhAndJsonOutput) {
   const Model& model = test_model();
   Context ctx(model);

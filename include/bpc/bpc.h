@@ -116,6 +116,8 @@ typedef struct bpc_model_info {
   int manifold_width;                         /* 2 P K (+ P K) */
   int n_components;
   int frames_per_token;       /* > 0: time-invariant latent, ceil(n_frames / frames_per_token) tokens; 0: n_latent */
+  int max_frames_windowed;    /* the n_frames limit of bpc_generate: 20000 with frames_per_token > 0 (beyond
+                                 max_frames, generated window by window), else max_frames */
 } bpc_model_info;
 BPC_API bpc_status bpc_model_get_info(const bpc_model* model, bpc_model_info* info);
 
@@ -166,11 +168,19 @@ BPC_API bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* p
 /* ---- generation --------------------------------------------------------------------------------------- */
 typedef enum bpc_sampler { BPC_SAMPLER_LCM = 0, BPC_SAMPLER_DDIM = 1, BPC_SAMPLER_FLOW = 2 } bpc_sampler;
 
+/* One entry of a text timeline (bpc_generate_params.timeline): from start_frame on (until the next entry's
+ * start) the motion follows `text` (UTF-8). */
+typedef struct bpc_timeline_segment {
+  int start_frame;
+  const char* text;
+} bpc_timeline_segment;
+
 typedef struct bpc_generate_params {
   const char* text;              /* UTF-8 prompt; used when text_embedding is NULL */
   const float* text_embedding;   /* [text_dim] or NULL */
   int text_embedding_size;       /* number of floats in text_embedding */
-  int n_frames;                  /* 1 .. max_frames (default 120) */
+  int n_frames;                  /* 1 .. info.max_frames_windowed (default 120); beyond max_frames (one window)
+                                    the motion is generated window by window (docs/long_motion.md) */
   uint64_t seed;                 /* noise seed (default 0) */
   bpc_sampler sampler;           /* default LCM */
   int steps;                     /* 0 = model default (LCM: 1, 2 or 4) */
@@ -184,11 +194,23 @@ typedef struct bpc_generate_params {
   const char* const* edits;
   int n_edits;
   double strength;               /* < 0 = model default (control_strength, 1.0) */
-  const float* initial_noise;    /* [bpc_noise_size(model, n_frames)] z_T or NULL (= from the seed) */
+  const float* initial_noise;    /* [bpc_noise_size(model, n_frames)] z_T or NULL (= from the seed); single
+                                    window only */
   int initial_noise_size;
+  /* A text timeline instead of text / text_embedding (both NULL then): n_timeline entries, the first at frame
+   * 0, starts increasing and below n_frames, each segment at least one transition long; starts are rounded to
+   * the model's latent token (frames_per_token frames). Generated window by window, the text switched at each
+   * start with a transition of transition_frames frames centred on it. NULL = none (n_timeline 0). */
+  const bpc_timeline_segment* timeline;
+  int n_timeline;
+  int overlap_frames;    /* windowed generation: frames shared by consecutive windows (0 = default, 4 latent
+                            tokens; rounded to whole tokens, at most half a window); each window's shared tokens
+                            are inpainted from the previous one and the features cross-faded over them */
+  int transition_frames; /* a timeline's transition length (0 = default, 4 tokens; an even number of tokens) */
 } bpc_generate_params;
 
-/* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control. */
+/* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control, no
+ * timeline, default overlap and transition. */
 BPC_API bpc_generate_params bpc_generate_default_params(void);
 
 /* Generates a motion into the context (replacing its last motion). */
@@ -241,7 +263,7 @@ BPC_API const char* bpc_model_joint_name(const bpc_model* model, int joint);
 BPC_API bpc_status bpc_model_get_skeleton(const bpc_model* model, int* parents, size_t parents_capacity, float* offsets,
                                           size_t offsets_capacity);
 
-/* The words of `text` outside the model's vocabulary (generated as <unk>), in text order, separated by single
+/* The words of `text` outside the model's vocabulary and its word map (generated as <unk>), in text order, separated by single
  * spaces, NUL-terminated, into out[capacity] (out may be NULL: only the sizes). *n_words (nullable) receives
  * their number, *size (nullable) the bytes the list needs including the NUL. A too small buffer is
  * BPC_ERR_BUFFER_TOO_SMALL (with *size set). A text without words or with too many words is
@@ -249,6 +271,25 @@ BPC_API bpc_status bpc_model_get_skeleton(const bpc_model* model, int* parents, 
  * callback (BPC_LOG_WARNING). */
 BPC_API bpc_status bpc_text_unknown_words(const bpc_model* model, const char* text, char* out, size_t capacity,
                                           int* n_words, size_t* size);
+
+/* How the model reads `text`: the model's word map (word_map.json in the model directory: WordNet synonyms,
+ * hypernyms and inflections of vocabulary words; docs/vocabulary.md) replaces each word outside the vocabulary
+ * by a vocabulary word, and a word neither known nor mapped reads as "<unk>". Writes the words as the model
+ * reads them, separated by single spaces, NUL-terminated ("a person jogs" for "A person jogging!") into
+ * out[capacity] (out may be NULL: only the counts and size). *n_mapped (nullable): the mapped words;
+ * *n_known (nullable): the words known or mapped - 0 means bpc_generate and bpc_embed refuse the text
+ * (BPC_ERR_INVALID_ARGUMENT, "no word is known to the model"); *size (nullable): the bytes needed including
+ * the NUL. Errors as for bpc_text_unknown_words. bpc_generate logs each mapping (BPC_LOG_INFO, "mapped jogging
+ * -> jogs"). */
+BPC_API bpc_status bpc_text_read(const bpc_model* model, const char* text, char* out, size_t capacity, int* n_mapped,
+                                 int* n_known, size_t* size);
+
+/* The word-map replacements of `text`, in text order, as "written->read" pairs separated by single spaces
+ * ("jogging->jogs strolls->walks"; "" when none), NUL-terminated, into out[capacity] (out may be NULL).
+ * *n (nullable) receives their number, *size (nullable) the bytes needed including the NUL. Errors as for
+ * bpc_text_unknown_words. */
+BPC_API bpc_status bpc_text_mappings(const bpc_model* model, const char* text, char* out, size_t capacity, int* n,
+                                     size_t* size);
 
 /* OpenMP threads of the calls made with this context (bpc_generate, bpc_embed, bpc_extract_phase): 0 = the
  * OpenMP default ($OMP_NUM_THREADS, else every core), n >= 1 = n threads. Applies to the calling thread

@@ -28,6 +28,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bpc/core/error.hpp"
@@ -74,6 +75,29 @@ struct ComponentInfo {
   bool used = false;            ///< false for a component this library does not know (ignored)
 };
 
+/// The most frames one generation may have (windowed beyond the model's max_frames: GenerateParams).
+constexpr int kMaxLongFrames = 20000;
+/// Default overlap of consecutive windows of a long motion, and default length of a timeline's transitions,
+/// in latent tokens (x frames_per_token frames: 32 frames = 1.6 s for the shipped model); at most half a
+/// window (a transition: at least 2 tokens).
+constexpr int kDefaultOverlapTokens = 4;
+
+/// One entry of a text timeline: from start_frame on (until the next entry's start), the motion follows `text`
+/// (or `embedding` [1, text_dim] when not empty).
+struct TimelineSegment {
+  int start_frame = 0;
+  std::string text;
+  Mat embedding;
+};
+
+/// One window of a windowed generation (Model::plan_windows): frames [start, start + frames), following
+/// timeline segment `segment`; its first `overlap` frames overlap what the windows before it made (the features
+/// are cross-faded there) and its first `inpainted` frames (a whole number of latent tokens) are conditioned on
+/// their latent (latent inpainting during sampling).
+struct WindowPlan {
+  int start = 0, frames = 0, overlap = 0, inpainted = 0, segment = 0;
+};
+
 /// model.json "sampling": the defaults a GenerateParams field left empty takes.
 struct SamplingDefaults {
   int lcm_steps = 1, ddim_steps = 50, flow_steps = 20;
@@ -84,7 +108,9 @@ struct SamplingDefaults {
 struct GenerateParams {
   std::string text;              ///< UTF-8 prompt (used when `embedding` is empty)
   Mat embedding;                 ///< [1, text_dim] text embedding; empty = embed `text`
-  int n_frames = 120;            ///< 1 .. max_frames (frames at the model's fps)
+  /// 1 .. kMaxLongFrames frames at the model's fps. Beyond max_frames the motion is generated window by
+  /// window (needs a time-invariant latent: frames_per_token > 0); see `overlap_frames`.
+  int n_frames = 120;
   std::uint64_t seed = 0;        ///< noise seed (bpc::Rng, the same stream as tools/bpc_ref/rng.py)
   SamplerKind sampler = SamplerKind::LCM;
   int steps = 0;                 ///< 0 = model default; LCM: a key of model.json schedule.lcm_timesteps
@@ -94,6 +120,23 @@ struct GenerateParams {
   /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
+  /// A text timeline (empty = `text` / `embedding` for the whole motion; then those must be empty): segment i
+  /// from timeline[i].start_frame to the next one's start. The first starts at frame 0, starts increase, each
+  /// segment is at least one transition long; starts are rounded to the nearest latent token
+  /// (frames_per_token frames). Generated window by window (as a long motion), the text switched per window.
+  std::vector<TimelineSegment> timeline;
+  /// Windowed generation (n_frames > max_frames, or a timeline): frames shared by consecutive windows of one
+  /// text (0 = kDefaultOverlapTokens tokens; rounded to whole tokens, 1 token .. half a window). The shared
+  /// tokens of each window are inpainted with the previous window's latent (noised to each step's level) and
+  /// the decoded features cross-faded over them.
+  int overlap_frames = 0;
+  /// Length of a timeline's transitions (0 = kDefaultOverlapTokens tokens; rounded to an even number of
+  /// tokens, at least 2): centred on each segment start; its first half is inpainted from the previous text's
+  /// latent, over all of it the features fade from the previous text's motion to the next one's.
+  int transition_frames = 0;
+  /// Windowed generation: condition each window on the previous one's latent (true), or generate the windows
+  /// independently and only cross-fade them (false: the baseline of docs/long_motion.md).
+  bool inpaint = true;
   /// Foot-skating clean-up (skel::foot_lock, include/bpc/skeleton/foot_lock.hpp) in the positions, BVH and JSON
   /// made from the motion: contact feet are pinned and the root re-solved on the ground plane, feet kept above
   /// the floor. Joint rotations and the features are never changed. false = the motion exactly as decoded.
@@ -108,7 +151,25 @@ struct Motion {
   Mat rotations;      ///< [T, J * 4] local joint rotations, unit quaternions w x y z (joint 0 global)
   double fps = 20;
   bool foot_lock = true;  ///< GenerateParams::foot_lock of the generation: applied to positions, BVH, JSON
+  /// A windowed generation's windows (Model::plan_windows; empty for one window) and, per window after the
+  /// first, how much it disagreed with the motion before it over their overlap, before the cross-fade: the RMS
+  /// of the difference of the normalised features (0 = identical; for the shipped model ~0.35 with inpainting,
+  /// ~1.0 for windows generated independently: docs/long_motion.md).
+  std::vector<WindowPlan> windows;
+  std::vector<double> seam_mismatch;
   int n_frames() const { return static_cast<int>(features.rows()); }
+};
+
+/// How a model reads a text (Model::read_text): the words as the text encoder sees them, the words it mapped
+/// through the model's word map (word_map.json: WordNet synonyms, hypernyms and inflections of vocabulary
+/// words, tools/bpc_ref/wordmap.py) and the words that stay unknown (encoded as <unk>).
+struct TextReading {
+  std::vector<std::string> words;                           ///< one per word of the text: vocabulary words, "<unk>"
+  std::vector<std::pair<std::string, std::string>> mapped;  ///< {written, read} per mapped word, in text order
+  std::vector<std::string> unknown;                         ///< words neither known nor mapped, in text order
+  int known = 0;  ///< words in the vocabulary or mapped into it; 0 = generation refuses the text
+  /// `words` joined with single spaces ("a person jogs <unk>").
+  std::string text() const;
 };
 
 namespace detail {
@@ -178,9 +239,18 @@ class Model {
   Mat apply_edits(const phase::PhaseParams& params, const std::vector<std::string>& edits) const;
   Mat apply_edits(const phase::PhaseParams& params, const std::vector<phase::PhaseEdit>& edits) const;
 
-  /// The words of `text` that are not in the vocabulary (generated as <unk>), in text order. Throws
-  /// bpc::Error for a text without words or with more than max_words words (as embedding does).
+  /// The words of `text` that are neither in the vocabulary nor in the word map (generated as <unk>), in
+  /// text order. Throws bpc::Error for a text without words or with more than max_words words (as embedding
+  /// does).
   std::vector<std::string> unknown_words(const std::string& text) const;
+  /// How the model reads `text`: the word map applied, mapped and unknown words (TextReading). Throws
+  /// bpc::Error for a text without words or with more than max_words words; a text in which no word is known
+  /// (known == 0) is returned as such here, and refused by embedding and generation.
+  TextReading read_text(const std::string& text) const;
+  /// The vocabulary (model.json "vocabulary": "<pad>", "<unk>", then the words).
+  const std::vector<std::string>& vocabulary() const;
+  /// Entries of the model directory's word map (word_map.json; 0 when the directory has none).
+  int word_map_size() const;
 
   /// Kinematics of features [T, D] (unnormalised): fills m.positions and m.rotations.
   void kinematics(Motion& m) const;
@@ -197,6 +267,11 @@ class Model {
   /// extension; any other extension is a bpc::Error.
   void write_gltf(const std::string& path, const Motion& m) const;
   void write_json(const std::string& path, const Motion& m, int indent = -1) const;
+
+  /// True when `p` is generated window by window: n_frames > max_frames or a timeline.
+  bool windowed(const GenerateParams& p) const;
+  /// The windows a windowed generation of `p` makes, in order (validate(p) first; throws as it does).
+  std::vector<WindowPlan> plan_windows(const GenerateParams& p) const;
 
   /// Throws bpc::Error when `p` cannot be generated by this model (frames, sampler, steps, guidance,
   /// strength, NaN / shape of embedding, control and noise). generate() calls it first.
@@ -228,8 +303,11 @@ class Context {
   /// The progress / cancel callback of generate() and generate_features() (empty = none).
   void set_progress(ProgressFn fn);
 
-  /// Text embedding [1, text_dim] of `text`; `unknown` (nullable) receives the words not in the vocabulary.
+  /// Text embedding [1, text_dim] of `text` (the word map applied); `unknown` (nullable) receives the words
+  /// neither in the vocabulary nor mapped. Throws bpc::Error when no word of the text is known.
   Mat embed(const std::string& text, std::vector<std::string>* unknown = nullptr);
+  /// The same, with how the text was read (mapped and unknown words) into `reading` (nullable).
+  Mat embed(const std::string& text, TextReading* reading);
   /// Generates into last(): features_norm and features only (no allocation after the first call with the
   /// same sizes when `p.embedding` is given).
   const Motion& generate_features(const GenerateParams& p);

@@ -58,6 +58,24 @@ def component_states(args, cfg):
     return out, vocab
 
 
+def refresh_word_map(out, vocab):
+    """The word map (word_map.json, tools/bpc_ref/wordmap.py) for this vocabulary: rebuilt from WordNet when it
+    is installed; otherwise an existing map is kept only if every target is still a vocabulary word and no key
+    has become one (the C++ loader refuses it otherwise), else removed with a warning."""
+    from . import wordmap
+    path = os.path.join(out, "word_map.json")
+    if os.path.exists(os.path.join(wordmap.WORDNET_DIR, "data.verb")):
+        wordmap.main([out])
+        return
+    if os.path.exists(path):
+        with open(path) as f:
+            word_map = json.load(f)["map"]
+        if not set(word_map.values()) <= set(vocab) or set(word_map) & set(vocab):
+            os.remove(path)
+            print("export: warning: removed %s (targets outside the new vocabulary; install wordnet-base and run "
+                  "python3 -m bpc_ref.wordmap %s)" % (path, out))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--config", default="tools/bpc_ref/configs/shipped.json")
@@ -91,6 +109,7 @@ def main(argv=None):
                 os.path.join(args.out, "skeleton.json"))
     with open(os.path.join(args.out, "model.json"), "w") as f:
         json.dump(manifest, f, indent=1)
+    refresh_word_map(args.out, vocab)
     size = sum(os.path.getsize(os.path.join(args.out, f)) for f in os.listdir(args.out))
     print("exported %d components, %.2f M parameters, %.1f MB in %s" % (len(comps), total / 1e6, size / 1e6, args.out))
 

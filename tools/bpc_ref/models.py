@@ -197,15 +197,18 @@ class Vocabulary:
         self.words = ["<pad>", "<unk>"] + sorted(set(words))
         self.index = {w: i for i, w in enumerate(self.words)}
 
-    def encode(self, text, max_words):
-        """Returns (ids, unknown_words). Raises ValueError for empty text or too many words."""
+    def encode(self, text, max_words, word_map=None):
+        """Returns (ids, unknown_words). Raises ValueError for empty text or too many words. `word_map`
+        ({word: vocabulary word}, a model's word_map.json "map") replaces words outside the vocabulary."""
         words = tokenize(text)
         if not words:
             raise ValueError("text %r has no words" % text)
         if len(words) > max_words:
             raise ValueError("text has %d words, the model takes at most %d" % (len(words), max_words))
-        ids = [self.index.get(w, self.UNK) for w in words]
-        unknown = [w for w in words if w not in self.index]
+        word_map = word_map or {}
+        read = [w if w in self.index else word_map.get(w, w) for w in words]
+        ids = [self.index.get(w, self.UNK) for w in read]
+        unknown = [w for w in read if w not in self.index]
         return ids, unknown
 
 

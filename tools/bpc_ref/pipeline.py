@@ -15,7 +15,7 @@ import os
 import numpy as np
 import torch
 
-from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet
+from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, tokenize
 from .phase import PhaseExtractor, manifold, apply_edits, parse_edit
 from .rng import Rng
 from .schedule import DDPMSchedule, ddim_sample, lcm_sample, flow_sample
@@ -50,6 +50,11 @@ class Model:
         self.vocab = Vocabulary([])
         self.vocab.words = self.meta["vocabulary"]
         self.vocab.index = {w: i for i, w in enumerate(self.vocab.words)}
+        # words outside the vocabulary -> vocabulary words (tools/bpc_ref/wordmap.py; optional)
+        self.word_map = {}
+        if os.path.exists(os.path.join(model_dir, "word_map.json")):
+            with open(os.path.join(model_dir, "word_map.json")) as f:
+                self.word_map = json.load(f)["map"]
         self.denoisers = {}
         for kind in ("ddpm", "lcm", "flow"):
             name = "denoiser_" + kind
@@ -80,7 +85,12 @@ class Model:
     @torch.no_grad()
     def embed(self, text):
         tcfg = self.meta["components"]["text_encoder"]["config"]
-        ids, unknown = self.vocab.encode(text, tcfg["max_words"])
+        ids, unknown = self.vocab.encode(text, tcfg["max_words"], self.word_map)
+        for w in tokenize(text):
+            if w not in self.vocab.index and w in self.word_map:
+                print("mapped %s -> %s" % (w, self.word_map[w]))
+        if all(i == Vocabulary.UNK for i in ids):
+            raise ValueError("text %r: no word is known to the model (unknown: %s)" % (text, ", ".join(unknown)))
         if unknown:
             print("warning: unknown words ignored as <unk>: %s" % ", ".join(unknown))
         ids = torch.tensor([ids])

@@ -70,16 +70,27 @@ const char* kUsage =
     "exit status: 0 success, 1 runtime error (files, model, input the model refuses), 2 usage error\n";
 
 const char* kGenerateUsage =
-    "usage: bpc generate --text TEXT [options] --out OUT.bvh|OUT.gltf|OUT.glb [--json OUT.json]\n"
+    "usage: bpc generate --text TEXT|--timeline TL [options] --out OUT.bvh|OUT.gltf|OUT.glb [--json OUT.json]\n"
     "\n"
     "Generates a motion (at least one of --out / --json). With --control, the phase of the reference BVH\n"
     "(edited by each --edit) controls the generation and --frames defaults to its length; with --edit alone,\n"
     "the edits apply to the phase of the motion generated from the same text and seed.\n"
     "\n"
     "  --text TEXT        the prompt: words of the letters a-z (others are ignored), at most the model's\n"
-    "                     max words; words outside the vocabulary are generated as <unk> (a warning names them)\n"
-    "  --frames N         frames at the model's fps, 1 .. the model's max frames (default 120, or the\n"
-    "                     control reference's length)\n"
+    "                     max words; a word outside the vocabulary is replaced by its nearest vocabulary word\n"
+    "                     from the model's word map (WordNet; each mapping printed: 'bpc: mapped jog -> jogs'),\n"
+    "                     else generated as <unk> (a warning names it); a text without any known word is refused\n"
+    "  --frames N         frames at the model's fps, 1 .. 20000 (default 120, or the control reference's\n"
+    "                     length, or a timeline's last start + 5 s); beyond the model's max frames the motion is\n"
+    "                     generated window by window, each window inpainted from the end of the previous one\n"
+    "  --timeline TL      a text timeline instead of --text: 'TIME:TEXT; TIME:TEXT ...', TIME in frames (100)\n"
+    "                     or seconds (5s), the first 0, increasing, e.g. '0:walks forward; 5s:waves with the\n"
+    "                     right hand; 8s:runs' (starts rounded to the model's latent token, 8 frames)\n"
+    "  --overlap T        frames (or seconds: 1.6s) shared by consecutive windows of one text (default 4\n"
+    "                     latent tokens: 32 frames; whole tokens, at most half a window)\n"
+    "  --transition T     length of a timeline's transitions, centred on each start (default 32 frames; an\n"
+    "                     even number of tokens; each segment must be at least this long)\n"
+    "  --no-inpaint       windowed generation: windows independent, only cross-faded (a baseline)\n"
     "  --seed N           noise seed, 0 .. 2^64-1 (default 0)\n"
     "  --sampler S        lcm | ddim | flow (default lcm)\n"
     "  --steps N          sampler steps (default: the model's, per sampler); lcm: a count of the model's LCM\n"
@@ -133,18 +144,20 @@ struct Args {
   std::vector<std::string> edits;
   bool json_flag = false;  // phase --json
   bool no_foot_lock = false;  // generate --no-foot-lock
+  bool no_inpaint = false;    // generate --no-inpaint
 };
 
 // Flags that take a value, per command; "--json" takes a value for generate only.
 bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
-                                               "--units"};
+                                               "--units", "--timeline", "--overlap", "--transition"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
   return flag == "--model";
 }
 bool known_switch(const std::string& cmd, const std::string& flag) {
-  return (cmd == "phase" && flag == "--json") || (cmd == "generate" && flag == "--no-foot-lock");
+  return (cmd == "phase" && flag == "--json") ||
+         (cmd == "generate" && (flag == "--no-foot-lock" || flag == "--no-inpaint"));
 }
 
 Args parse_args(int argc, char** argv) {
@@ -166,7 +179,7 @@ Args parse_args(int argc, char** argv) {
           a.single[s] = v;
         }
       } else if (known_switch(a.command, s)) {
-        (s == "--no-foot-lock" ? a.no_foot_lock : a.json_flag) = true;
+        (s == "--no-foot-lock" ? a.no_foot_lock : s == "--no-inpaint" ? a.no_inpaint : a.json_flag) = true;
       } else {
         usage_error("unknown option '" + s + "' for 'bpc " + a.command + "'");
       }
@@ -208,13 +221,72 @@ OutFormat out_format(const std::string& path) {
   usage_error("--out '" + path + "': unknown format '" + ext + "' (use .bvh, .gltf or .glb)");
 }
 
+// A time of a --timeline entry or of --overlap / --transition: frames ("100") or seconds ("5s", "2.5s").
+struct FrameTime {
+  double value = 0;
+  bool seconds = false;
+  int frames(double fps) const { return static_cast<int>(std::lround(seconds ? value * fps : value)); }
+};
+
+FrameTime parse_frame_time(const std::string& what, const std::string& v) {
+  FrameTime t;
+  std::string num = v;
+  if (!num.empty() && num.back() == 's') t.seconds = true, num.pop_back();
+  const bool digits = !num.empty() && std::all_of(num.begin(), num.end(), [&](char ch) {
+    return std::isdigit(static_cast<unsigned char>(ch)) || (t.seconds && ch == '.');
+  });
+  char* end = nullptr;
+  t.value = digits ? std::strtod(num.c_str(), &end) : 0;
+  if (!digits || end != num.c_str() + num.size() || !std::isfinite(t.value) || t.value > 1e6)
+    usage_error(what + ": bad time '" + v + "' (frames: 100, or seconds: 5s, 2.5s)");
+  return t;
+}
+
+struct TimelineEntry {
+  FrameTime start;
+  std::string text;
+};
+
+// --timeline "0:walks forward; 5s:waves with the right hand; 8s:runs": entries separated by ';', each
+// TIME:TEXT (TIME in frames or seconds, increasing, the first 0; TEXT not empty).
+std::vector<TimelineEntry> parse_timeline(const std::string& v) {
+  auto trim = [](std::string x) {
+    const auto b = x.find_first_not_of(" \t\n\r");
+    if (b == std::string::npos) return std::string();
+    return x.substr(b, x.find_last_not_of(" \t\n\r") - b + 1);
+  };
+  std::vector<TimelineEntry> out;
+  size_t pos = 0;
+  for (int i = 0;; ++i) {
+    const size_t semi = v.find(';', pos);
+    const std::string entry = trim(v.substr(pos, semi == std::string::npos ? std::string::npos : semi - pos));
+    const std::string what = "--timeline entry " + std::to_string(i) + " '" + entry + "'";
+    if (!entry.empty()) {  // empty entries (a trailing ';') are skipped
+      const size_t colon = entry.find(':');
+      if (colon == std::string::npos) usage_error(what + ": expected TIME:TEXT (e.g. '0:walks forward; 5s:runs')");
+      TimelineEntry e;
+      e.start = parse_frame_time(what, trim(entry.substr(0, colon)));
+      e.text = trim(entry.substr(colon + 1));
+      if (e.text.empty()) usage_error(what + ": empty text");
+      out.push_back(std::move(e));
+    }
+    if (semi == std::string::npos) break;
+    pos = semi + 1;
+  }
+  if (out.empty()) usage_error("--timeline: no entries (expected 'TIME:TEXT; TIME:TEXT ...')");
+  return out;
+}
+
 int cmd_generate(const Args& a) {
   if (!a.positional.empty()) usage_error("unexpected argument '" + a.positional[0] + "' (generate takes options only)");
   auto get = [&](const char* k) -> const std::string* {
     auto it = a.single.find(k);
     return it == a.single.end() ? nullptr : &it->second;
   };
-  if (!get("--text")) usage_error("generate needs --text TEXT");
+  if (!get("--text") && !get("--timeline")) usage_error("generate needs --text TEXT or --timeline TIMELINE");
+  if (get("--text") && get("--timeline")) usage_error("give --text or --timeline, not both");
+  std::vector<TimelineEntry> timeline;
+  if (auto v = get("--timeline")) timeline = parse_timeline(*v);
   const std::string* out = get("--out");
   const std::string* json = get("--json");
   const std::string* control = get("--control");
@@ -230,7 +302,10 @@ int cmd_generate(const Args& a) {
   if (out && json && bpc::same_file(*out, *json)) usage_error("--out and --json name the same file '" + *out + "'");
 
   bpc::GenerateParams p;
-  p.text = *get("--text");
+  if (auto v = get("--text")) p.text = *v;
+  std::optional<FrameTime> overlap, transition;
+  if (auto v = get("--overlap")) overlap = parse_frame_time("--overlap", *v);
+  if (auto v = get("--transition")) transition = parse_frame_time("--transition", *v);
   // Parse every number before loading the model (usage errors first).
   std::optional<int> frames;
   if (auto v = get("--frames")) frames = static_cast<int>(parse_int("--frames", *v, -1000000000LL, 1000000000LL));
@@ -240,6 +315,7 @@ int cmd_generate(const Args& a) {
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
   p.foot_lock = !a.no_foot_lock;
+  p.inpaint = !a.no_inpaint;
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
   if (control) require_file(*control, "control BVH");
@@ -252,13 +328,20 @@ int cmd_generate(const Args& a) {
 
   const bpc::Model model = bpc::Model::load(mdir);
   bpc::Context ctx(model);
-  std::vector<std::string> unknown;
-  p.embedding = ctx.embed(p.text, &unknown);
-  if (!unknown.empty()) {
-    std::string list;
-    for (const auto& w : unknown) list += (list.empty() ? "" : ", ") + w;
-    std::fprintf(stderr, "warning: unknown words ignored as <unk>: %s\n", list.c_str());
+  if (timeline.empty()) {
+    p.embedding = bpc_cli::embed_reporting(ctx, p.text);
+  } else {
+    for (const auto& e : timeline) {
+      bpc::TimelineSegment seg;
+      seg.start_frame = e.start.frames(model.fps());
+      seg.embedding = bpc_cli::embed_reporting(ctx, e.text);
+      seg.text = e.text;
+      p.timeline.push_back(std::move(seg));
+    }
+    for (auto& seg : p.timeline) seg.text.clear();  // the embedding is what generates
   }
+  if (overlap) p.overlap_frames = overlap->frames(model.fps());
+  if (transition) p.transition_frames = transition->frames(model.fps());
   if (control) {
     const bpc::Mat ref = model.load_bvh_features(*control);
     const int t_ref = static_cast<int>(ref.rows());
@@ -274,7 +357,8 @@ int cmd_generate(const Args& a) {
     const bpc::phase::PhaseParams ph = ctx.extract_phase(model.normalise(ref));
     p.control = model.apply_edits(ph, edits);
   } else {
-    p.n_frames = frames.value_or(120);
+    p.n_frames = frames.value_or(timeline.empty() ? 120 : p.timeline.back().start_frame +
+                                                               static_cast<int>(std::lround(5 * model.fps())));
     if (!edits.empty()) {
       ctx.generate_features(p);  // the unedited motion: its phase is what the edits change
       const bpc::phase::PhaseParams ph = ctx.extract_phase();
@@ -291,11 +375,26 @@ int cmd_generate(const Args& a) {
   if (json) json_file.emplace(*json, "JSON output"), json_file->write(model.to_json(m, 1));
   if (out_file) out_file->commit();
   if (json_file) json_file->commit();
-  std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s\n", m.n_frames(),
+  std::string windows;
+  if (!m.windows.empty()) {
+    const auto& plan = m.windows;
+    windows = ", " + std::to_string(plan.size()) + " window" + (plan.size() == 1 ? "" : "s");
+    if (!m.seam_mismatch.empty()) {
+      double mean = 0;
+      for (double x : m.seam_mismatch) mean += x / static_cast<double>(m.seam_mismatch.size());
+      char buf[64];
+      std::snprintf(buf, sizeof buf, ", seam mismatch %.3f", mean);
+      windows += buf;
+    }
+    if (!p.timeline.empty()) {
+      windows += ", segments at frames";
+      for (const auto& e : timeline) windows += " " + std::to_string(e.start.frames(model.fps()));
+    }
+  }
+  std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s%s)%s%s%s%s\n", m.n_frames(),
                bpc::sampler_kind_name(p.sampler), model.steps_for(p), model.steps_for(p) == 1 ? "" : "s",
-               static_cast<unsigned long long>(p.seed),
-               p.control.size() ? ", phase control" : "", out ? " -> " : "", out ? out->c_str() : "",
-               json ? " -> " : "", json ? json->c_str() : "");
+               static_cast<unsigned long long>(p.seed), p.control.size() ? ", phase control" : "", windows.c_str(),
+               out ? " -> " : "", out ? out->c_str() : "", json ? " -> " : "", json ? json->c_str() : "");
   return 0;
 }
 
@@ -417,7 +516,13 @@ int print_generate_help(int argc, char** argv) {
     std::string lcm;
     for (int k : m.lcm_step_counts()) lcm += (lcm.empty() ? "" : ", ") + std::to_string(k);
     std::printf("\nmodel '%s' (%s): %g fps\n", m.name().c_str(), m.dir().c_str(), m.fps());
-    std::printf("  --frames     1 .. %d\n  --text       at most %d words\n", m.max_frames(), m.max_words());
+    if (m.frames_per_token() > 0)
+      std::printf("  --frames     1 .. %d (one window up to %d, beyond that window by window)\n", bpc::kMaxLongFrames,
+                  m.max_frames());
+    else
+      std::printf("  --frames     1 .. %d (no windowed generation: the latent is not time-invariant)\n", m.max_frames());
+    std::printf("  --text       at most %d words; %zu vocabulary words, %d more through the word map\n", m.max_words(),
+                m.vocabulary().size() - 2, m.word_map_size());
     std::printf("  samplers    ");
     for (bpc::SamplerKind k : {bpc::SamplerKind::LCM, bpc::SamplerKind::DDIM, bpc::SamplerKind::Flow})
       if (m.has_sampler(k)) std::printf(" %s%s", bpc::sampler_kind_name(k), m.has_control(k) ? " (+control)" : "");

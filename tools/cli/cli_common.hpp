@@ -5,10 +5,12 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 #include <system_error>
 
+#include "bpc/pipeline.hpp"
 #include "bpc/sampler/samplers.hpp"
 
 namespace bpc_cli {
@@ -49,6 +51,20 @@ inline double parse_double(const std::string& flag, const std::string& v) {
   if (v.empty() || end != v.c_str() + v.size() || !std::isfinite(x))
     usage_error("bad number for " + flag + ": '" + v + "' (expected a finite number)");
   return x;
+}
+
+/// Embeds `text` with `ctx` (bpc::Error when no word is known) and reports on stderr how it was read: one line
+/// per mapped word ("bpc: mapped jog -> jogs") and a warning naming the unknown words.
+inline bpc::Mat embed_reporting(bpc::Context& ctx, const std::string& text) {
+  bpc::TextReading r;
+  bpc::Mat e = ctx.embed(text, &r);
+  for (const auto& m : r.mapped) std::fprintf(stderr, "bpc: mapped %s -> %s\n", m.first.c_str(), m.second.c_str());
+  if (!r.unknown.empty()) {
+    std::string list;
+    for (const auto& w : r.unknown) list += (list.empty() ? "" : ", ") + w;
+    std::fprintf(stderr, "warning: unknown words ignored as <unk>: %s\n", list.c_str());
+  }
+  return e;
 }
 
 /// A --sampler value (lcm, ddim, flow); an unknown name is a usage error.

@@ -168,11 +168,7 @@ int cmd_response(int argc, char** argv, std::string (*model_dir_fn)(const std::s
     for (int q : model.body_parts().resolve(e.part))
       if (std::find(edited_parts.begin(), edited_parts.end(), q) == edited_parts.end()) edited_parts.push_back(q);
   bpc::Context ctx(model);
-  std::vector<std::string> unknown;
-  p.embedding = ctx.embed(p.text, &unknown);
-  for (size_t i = 0; i < unknown.size(); ++i)
-    std::fprintf(stderr, "%s%s%s", i ? ", " : "warning: unknown words ignored as <unk>: ", unknown[i].c_str(),
-                 i + 1 == unknown.size() ? "\n" : "");
+  p.embedding = bpc_cli::embed_reporting(ctx, p.text);
 
   const bpc::Motion unedited = ctx.generate(p);  // a copy: the context's last() is overwritten next
   const bpc::phase::PhaseParams ph_unedited = ctx.extract_phase(unedited.features_norm);

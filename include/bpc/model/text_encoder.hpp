@@ -6,6 +6,7 @@
 
 #include <string>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "bpc/core/config.hpp"
@@ -53,10 +54,20 @@ class Vocabulary {
  public:
   static constexpr std::int64_t PAD = 0, UNK = 1;
 
-  /// Result of encode: one id per word (unknown words -> UNK) and the unknown words, in text order.
+  /// Result of encode: one id per word (unknown words -> UNK), the words as the model reads them (mapped,
+  /// unknown ones as "<unk>"), the words replaced through the word map ({from, to}, in text order, one entry
+  /// per occurrence) and the unknown words, in text order.
   struct Encoded {
     std::vector<std::int64_t> ids;
     std::vector<std::string> unknown;
+    std::vector<std::pair<std::string, std::string>> mapped;
+    std::vector<std::string> read;
+    /// Words that are in the vocabulary or mapped into it (ids other than UNK).
+    std::int64_t known() const {
+      std::int64_t n = 0;
+      for (auto id : ids) n += id != UNK;
+      return n;
+    }
   };
 
   Vocabulary() = default;
@@ -80,7 +91,24 @@ class Vocabulary {
     return Vocabulary(std::move(w));
   }
 
-  /// models.Vocabulary.encode: throws bpc::Error for a text without words or with more than max_words words.
+  /// The word map (a model directory's word_map.json): words outside the vocabulary -> a vocabulary word.
+  /// Every key must be a word of a-z outside the vocabulary, every value a word of it (not <pad> / <unk>);
+  /// an error names the offending entry. Replaces any previous map.
+  void set_word_map(std::unordered_map<std::string, std::string> map) {
+    for (const auto& kv : map) {
+      BPC_CHECK(!kv.first.empty() && tokenize(kv.first) == std::vector<std::string>{kv.first}, "word map: key '",
+                kv.first, "' is not a word of the letters a-z");
+      BPC_CHECK(!index_.count(kv.first), "word map: '", kv.first, "' is in the vocabulary (only words outside it are mapped)");
+      auto it = index_.find(kv.second);
+      BPC_CHECK(it != index_.end() && it->second != PAD && it->second != UNK, "word map: '", kv.first, "' -> '",
+                kv.second, "': the target is not a word of the vocabulary");
+    }
+    map_ = std::move(map);
+  }
+  const std::unordered_map<std::string, std::string>& word_map() const { return map_; }
+
+  /// models.Vocabulary.encode (+ the word map): throws bpc::Error for a text without words or with more than
+  /// max_words words. A word outside the vocabulary takes its word map target, else UNK.
   Encoded encode(const std::string& text, std::int64_t max_words) const {
     const auto words = tokenize(text);
     BPC_CHECK(!words.empty(), "text '", text, "' has no words (words are runs of the letters a-z)");
@@ -90,10 +118,19 @@ class Vocabulary {
     for (const auto& w : words) {
       auto it = index_.find(w);
       if (it == index_.end()) {
-        e.ids.push_back(UNK);
-        e.unknown.push_back(w);
+        auto m = map_.find(w);
+        if (m != map_.end()) {
+          e.ids.push_back(index_.at(m->second));
+          e.mapped.emplace_back(w, m->second);
+          e.read.push_back(m->second);
+        } else {
+          e.ids.push_back(UNK);
+          e.unknown.push_back(w);
+          e.read.push_back(words_[UNK]);
+        }
       } else {
         e.ids.push_back(it->second);
+        e.read.push_back(w);
       }
     }
     return e;
@@ -114,6 +151,7 @@ class Vocabulary {
  private:
   std::vector<std::string> words_;
   std::unordered_map<std::string, std::int64_t> index_;
+  std::unordered_map<std::string, std::string> map_;
 };
 
 /// Text encoder: token embedding + learned positions -> skip transformer encoder (final norm) -> mean over
@@ -153,14 +191,27 @@ class TextEncoder {
     out_proj_.forward(ws.pooled, emb);
   }
 
-  /// Tokenises `text` with `vocab`, encodes it into emb [1, text_dim] and returns the unknown words (each
-  /// encoded as <unk>; the caller decides whether to warn). Throws bpc::Error for empty or too long texts.
-  std::vector<std::string> embed(const Vocabulary& vocab, const std::string& text, Mat& emb, Workspace& ws) const {
+  /// Tokenises `text` with `vocab` (and its word map), encodes it into emb [1, text_dim] and returns the
+  /// encoding (unknown words, each encoded as <unk>, and mapped words: the caller decides whether to report
+  /// them). Throws bpc::Error for empty or too long texts and for a text in which no word is known.
+  Vocabulary::Encoded embed(const Vocabulary& vocab, const std::string& text, Mat& emb, Workspace& ws) const {
     BPC_CHECK(vocab.size() == c_.vocab_size, "TextEncoder: vocabulary has ", vocab.size(), " words, the model ",
               c_.vocab_size);
     Vocabulary::Encoded e = vocab.encode(text, c_.max_words);
+    check_known(e, text);
     forward(e.ids, emb, ws);
-    return std::move(e.unknown);
+    return e;
+  }
+
+  /// Throws bpc::Error when no word of an encoded text is known (every id is <unk>): such a text would give a
+  /// generic motion that has nothing to do with it.
+  static void check_known(const Vocabulary::Encoded& e, const std::string& text) {
+    if (e.known() > 0) return;
+    std::string list;
+    for (const auto& w : e.unknown) list += (list.empty() ? "" : ", ") + w;
+    fail("text '", text, "': no word is known to the model (unknown: ", list,
+         "); use words of its vocabulary (model.json \"vocabulary\", docs/vocabulary.md) or words its word map "
+         "knows");
   }
 
   const TextEncoderConfig& config() const { return c_; }
