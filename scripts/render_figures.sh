@@ -38,5 +38,7 @@ compare edit_walk_F05 "walks (lcm): legs.F*=0.5, grey = unedited" Foot_L,Foot_R,
   --text "a person walks forward" --frames 120 --seed 7
 compare edit_wave_S025 "waves (lcm): right_arm.S+=0.25, grey = unedited" Hand_R,Hand_L right_arm.S+=0.25 \
   --text "a person waves with the right hand" --frames 120 --seed 7
+# The previews the bpc program draws itself (bpc generate --preview, bpc phase --plot): the README's strip and plot.
+scripts/previews.sh "${1:-build}"
 rm -rf "$tmp"
 ls -la "$out"

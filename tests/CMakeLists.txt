@@ -23,7 +23,8 @@ endfunction()
 
 bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
-bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp test_response.cpp)
+bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp test_response.cpp
+  test_render.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
 bpc_add_test_binary(bpc_thread_tests test_threads.cpp)  # the tsan preset's test (CMakePresets.json)
 
@@ -45,3 +46,4 @@ include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
 include(test_gltf.cmake)  # issue #13: glTF / GLB / metres BVH, the Khronos validator, Blender import
 include(test_packaging.cmake)  # issue #13: install + consumers (packaging_install), shared_exports, c_header_strict
 include(test_response.cmake)  # issue #10: bpc response (cli_response, cli_response_shipped, cli_response_*)
+include(test_render.cmake)  # issue #13: previews (bpc render, phase --plot, generate --preview: cli_render_*, cli_render_images)

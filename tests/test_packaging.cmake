@@ -15,18 +15,10 @@
 #                          are set up, bpc::bpc has no compile options / definitions, and the parent's target
 #                          compiles without -march=native, -fopenmp or the Eigen definition.
 #      c_header_strict     bpc.h compiles as C89, C99 and C11 with -pedantic -Werror -Wall -Wextra.
-# 2. run as a script: cmake -DCASE=install|subproject|exports|header ... -P test_packaging.cmake.
+# 2. run as a script: cmake -DCASE=install|other|subproject|exports|header ... -P test_packaging.cmake.
 if(CMAKE_SCRIPT_MODE_FILE)
   cmake_policy(VERSION 3.18)  # IN_LIST
-  function(run)
-    execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
-    string(REPLACE ";" " " cmd "${ARGN}")
-    message("$ ${cmd}\n${out}${err}")
-    if(NOT rc EQUAL 0)
-      message(FATAL_ERROR "failed (exit ${rc}): ${cmd}")
-    endif()
-    set(run_out "${out}${err}" PARENT_SCOPE)
-  endfunction()
+  include(${CMAKE_CURRENT_LIST_DIR}/script_run.cmake)  # run()
 
   if(CASE STREQUAL "header")
     file(WRITE "${WORK}/header.c" "#include \"bpc/bpc.h\"\nint main(void) { return bpc_version() == 0; }\n")

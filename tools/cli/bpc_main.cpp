@@ -3,7 +3,8 @@
 //   bpc generate --text "a person waves with the right hand" --frames 120 --seed 7 --out wave.bvh
 //   bpc generate --text "a person walks forward" --out walk.glb          (glTF 2.0: .gltf or .glb)
 //   bpc generate --text "..." --control ref.bvh --edit right_arm.A*=1.5 --edit legs.F*=0.5 --out edited.bvh
-//   bpc phase ref.bvh [--json]
+//   bpc phase ref.bvh [--json] [--plot phase.png|phase.svg [--compare edited.bvh]]
+//   bpc render motion.bvh --out strip.png|strip.svg [--compare before.bvh] [--highlight right_arm]
 //   bpc inspect [MODEL_DIR]
 //   bpc batch JOBS.json --out-dir DIR        (tools/cli/batch.cpp: many jobs in one process)
 //   bpc response --text "..." --edit right_arm.A*=1.5   (tools/cli/response.cpp: how well an edit was followed)
@@ -30,7 +31,9 @@
 
 #include "bpc/core/io.hpp"
 #include "bpc/pipeline.hpp"
+#include "bpc/skeleton/bvh.hpp"
 #include "bpc/skeleton/gltf.hpp"
+#include "bpc/skeleton/render.hpp"
 #include "bpc/skeleton/skeleton.hpp"
 #include "outputs.hpp"
 #include "cli_common.hpp"
@@ -55,7 +58,9 @@ const char* kUsage =
     "commands:\n"
     "  generate  Generates a motion from a text (BVH, glTF 2.0 .gltf / .glb, JSON), optionally under the\n"
     "            control of a reference motion's phase, edited per body part.\n"
-    "  phase     Prints the phase parameters A F S B of each body part of a BVH file.\n"
+    "  phase     Prints the phase parameters A F S B of each body part of a BVH file (--plot: over time,\n"
+    "            as a PNG or SVG picture).\n"
+    "  render    Draws a motion (BVH) as a filmstrip of stick figures (PNG or SVG).\n"
     "  inspect   Lists the model's components, sizes, tensor and parameter counts.\n"
     "  batch     Runs a JSON list of generation jobs in one process, writing .npy features.\n"
     "  response  Generates a text's motion and its edited version and prints how well every body part\n"
@@ -71,10 +76,11 @@ const char* kUsage =
 
 const char* kGenerateUsage =
     "usage: bpc generate --text TEXT [options] --out OUT.bvh|OUT.gltf|OUT.glb [--json OUT.json]\n"
+    "                    [--preview OUT.png|OUT.svg]\n"
     "\n"
-    "Generates a motion (at least one of --out / --json). With --control, the phase of the reference BVH\n"
-    "(edited by each --edit) controls the generation and --frames defaults to its length; with --edit alone,\n"
-    "the edits apply to the phase of the motion generated from the same text and seed.\n"
+    "Generates a motion (at least one of --out / --json / --preview). With --control, the phase of the\n"
+    "reference BVH (edited by each --edit) controls the generation and --frames defaults to its length; with\n"
+    "--edit alone, the edits apply to the phase of the motion generated from the same text and seed.\n"
     "\n"
     "  --text TEXT        the prompt: words of the letters a-z (others are ignored), at most the model's\n"
     "                     max words; words outside the vocabulary are generated as <unk> (a warning names them)\n"
@@ -99,17 +105,43 @@ const char* kGenerateUsage =
     "                     metres, Y up); never the --control file\n"
     "  --units cm|m       BVH lengths (default cm, what bpc reads back; m for tools that take metres)\n"
     "  --json FILE        the bpc-motion JSON (joint positions and rotations per frame)\n"
+    "  --preview FILE     a filmstrip of the motion, .png or .svg (as bpc render: 8 frames, side view); the\n"
+    "                     edited parts highlighted, the unedited motion (--edit alone) or the --control\n"
+    "                     reference drawn behind it in grey\n"
     "  --model DIR        model directory (bpc --help)\n";
 
 const char* kPhaseUsage =
-    "usage: bpc phase REF.bvh [--json] [--model DIR]\n"
+    "usage: bpc phase REF.bvh [--json] [--plot OUT.png|OUT.svg [--compare OTHER.bvh]] [--model DIR]\n"
     "\n"
     "Prints the phase parameters A (amplitude), F (Hz), S (cycles), B (offset) of each body part and phase\n"
     "channel of a BVH file (Bandai skeleton, centimetres, any frame rate from 1 to 1000 fps; resampled to the\n"
     "model's fps). Needs a model with a phase extractor.\n"
     "\n"
-    "  --json       every frame as JSON on stdout (default: the means over frames as a table)\n"
-    "  --model DIR  model directory (bpc --help)\n";
+    "  --json           every frame as JSON on stdout (default: the means over frames as a table)\n"
+    "  --plot FILE      also draws A, F and S of every part and channel over time: .png or .svg\n"
+    "  --compare OTHER  (with --plot) a second BVH drawn in the same plot in another colour, e.g. the motion\n"
+    "                   after an edit\n"
+    "  --model DIR      model directory (bpc --help)\n";
+
+const char* kRenderUsage =
+    "usage: bpc render MOTION.bvh --out STRIP.png|STRIP.svg [options]\n"
+    "\n"
+    "Draws a BVH motion (Bandai skeleton, centimetres; e.g. written by bpc generate) as a filmstrip of stick\n"
+    "figures: evenly spaced frames side by side, orthographic, the ground plane (y = 0) as a line with a tick\n"
+    "every 0.5 m of the floor (the ticks move as the figure travels), the time of each frame below it. The\n"
+    "figure's left side is drawn lighter. No Blender or other program is needed.\n"
+    "\n"
+    "  --out FILE          .png (RGB, deflate) or .svg (SVG 1.1)\n"
+    "  --panels N          frames shown, 1 .. 64 (default 8; at most the motion's frames)\n"
+    "  --view side|front   side: seen from the figure's right, its initial forward direction pointing right;\n"
+    "                      front: facing the figure (default side)\n"
+    "  --highlight PART    a body part drawn in orange (repeatable): left_up right_up left_low right_low trunk,\n"
+    "                      left_arm right_arm left_leg right_leg, arms legs all\n"
+    "  --compare OTHER     a second BVH drawn behind the motion in light grey at the same times (e.g. the motion\n"
+    "                      before an edit), placed relative to the first one's root\n"
+    "  --title TEXT        a title at the top\n"
+    "  --panel-size WxH    pixels per frame, 32 .. 2048 each (default 140x230)\n"
+    "  --model DIR         model directory: its skeleton (bpc --help)\n";
 
 const char* kInspectUsage =
     "usage: bpc inspect [MODEL_DIR] [--model DIR]\n"
@@ -131,6 +163,7 @@ struct Args {
   std::vector<std::string> positional;
   std::map<std::string, std::string> single;  // --flag value
   std::vector<std::string> edits;
+  std::vector<std::string> highlights;  // render --highlight
   bool json_flag = false;  // phase --json
   bool no_foot_lock = false;  // generate --no-foot-lock
 };
@@ -139,8 +172,12 @@ struct Args {
 bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
-                                               "--units"};
+                                               "--units", "--preview"};
+  static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
+                                               "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
+  if (cmd == "render") return std::find(ren.begin(), ren.end(), flag) != ren.end();
+  if (cmd == "phase") return flag == "--model" || flag == "--plot" || flag == "--compare";
   return flag == "--model";
 }
 bool known_switch(const std::string& cmd, const std::string& flag) {
@@ -151,8 +188,9 @@ Args parse_args(int argc, char** argv) {
   Args a;
   if (argc < 2) usage_error("no command given");
   a.command = argv[1];
-  if (a.command != "generate" && a.command != "phase" && a.command != "inspect" && a.command != "version")
-    usage_error("unknown command '" + a.command + "' (generate, phase, inspect, version)");
+  if (a.command != "generate" && a.command != "phase" && a.command != "inspect" && a.command != "version" &&
+      a.command != "render")
+    usage_error("unknown command '" + a.command + "' (generate, phase, render, inspect, batch, response, version)");
   for (int i = 2; i < argc; ++i) {
     const std::string s = argv[i];
     if (s.size() >= 2 && s[0] == '-' && s[1] == '-') {
@@ -161,6 +199,8 @@ Args parse_args(int argc, char** argv) {
         const std::string v = argv[++i];
         if (s == "--edit") {
           a.edits.push_back(v);
+        } else if (s == "--highlight") {
+          a.highlights.push_back(v);
         } else {
           if (a.single.count(s)) usage_error(s + " given twice");
           a.single[s] = v;
@@ -196,6 +236,79 @@ void require_file(const std::string& path, const char* what) {
   BPC_CHECK(!fs::is_directory(path, ec), what, " '", path, "' is a directory, not a file");
 }
 
+// ---- pictures (bpc render, phase --plot, generate --preview) ------------------------------------------------
+enum class ImageFormat { Png, Svg };
+
+// The image format of `flag`'s file name (case-insensitive .png or .svg); a usage error otherwise.
+ImageFormat image_format(const std::string& flag, const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == ".png") return ImageFormat::Png;
+  if (ext == ".svg") return ImageFormat::Svg;
+  usage_error(flag + " '" + path + "': unknown image format '" + ext + "' (use .png or .svg)");
+}
+
+std::string image_bytes(const bpc::render::Canvas& c, ImageFormat f) { return f == ImageFormat::Png ? c.png() : c.svg(); }
+
+// --panel-size WxH
+void parse_panel_size(const std::string& v, bpc::render::FilmstripOptions& o) {
+  const size_t x = v.find('x');
+  if (x == std::string::npos) usage_error("bad value for --panel-size: '" + v + "' (expected WxH, e.g. 140x230)");
+  o.panel_width = static_cast<int>(parse_int("--panel-size width", v.substr(0, x), 32, 2048));
+  o.panel_height = static_cast<int>(parse_int("--panel-size height", v.substr(x + 1), 32, 2048));
+}
+
+// The body parts an edit list touches (for the highlight of generate --preview), in edit order.
+std::vector<std::string> edited_parts(const std::vector<bpc::phase::PhaseEdit>& edits) {
+  std::vector<std::string> parts;
+  for (const auto& e : edits)
+    if (std::find(parts.begin(), parts.end(), e.part) == parts.end()) parts.push_back(e.part);
+  return parts;
+}
+
+int cmd_render(const Args& a) {
+  if (a.positional.size() != 1)
+    usage_error("render needs exactly one BVH file (bpc render MOTION.bvh --out STRIP.png|STRIP.svg)");
+  auto get = [&](const char* k) -> const std::string* {
+    auto it = a.single.find(k);
+    return it == a.single.end() ? nullptr : &it->second;
+  };
+  const std::string* out = get("--out");
+  if (!out) usage_error("render needs --out STRIP.png|STRIP.svg");
+  const ImageFormat format = image_format("--out", *out);
+  bpc::render::FilmstripOptions o;
+  if (auto v = get("--panels")) o.panels = static_cast<int>(parse_int("--panels", *v, 1, 64));
+  if (auto v = get("--view")) {
+    if (*v != "side" && *v != "front") usage_error("--view '" + *v + "': use side or front");
+    o.view = bpc::render::view_from_string(*v);
+  }
+  if (auto v = get("--title")) o.title = *v;
+  if (auto v = get("--panel-size")) parse_panel_size(*v, o);
+  const std::string bvh = a.positional[0];
+  const std::string* compare = get("--compare");
+  require_file(bvh, "BVH file");
+  if (compare) require_file(*compare, "comparison BVH");
+  const std::string mdir = model_dir(a);
+  std::vector<std::string> inputs = bpc_cli::model_files(mdir);
+  inputs.push_back(bvh);
+  if (compare) inputs.push_back(*compare);
+  bpc_cli::check_output(*out, inputs, "--out");
+
+  const bpc::Model model = bpc::Model::load(mdir);
+  const bpc::skel::Skeleton& sk = model.skeleton();
+  o.highlight = bpc::render::part_joints(sk, a.highlights);
+  const bpc::render::Poses m = bpc::render::poses_of(bpc::skel::read_bvh_motion(bvh, sk));
+  std::optional<bpc::render::Poses> ghost;
+  if (compare) ghost = bpc::render::poses_of(bpc::skel::read_bvh_motion(*compare, sk));
+  const bpc::render::Canvas c = bpc::render::filmstrip(m, sk, o, ghost ? &*ghost : nullptr);
+  bpc::AtomicFile f(*out, "image output");
+  f.write(image_bytes(c, format));
+  f.commit();
+  std::fprintf(stderr, "rendered %d of %d frames (%s view, %d x %d pixels) -> %s\n", std::min(o.panels, m.n_frames),
+               m.n_frames, o.view == bpc::render::View::Side ? "side" : "front", c.width(), c.height(), out->c_str());
+  return 0;
+}
+
 // ---- generate ---------------------------------------------------------------------------------------------
 enum class OutFormat { Bvh, Gltf };
 
@@ -218,8 +331,13 @@ int cmd_generate(const Args& a) {
   const std::string* out = get("--out");
   const std::string* json = get("--json");
   const std::string* control = get("--control");
-  if (!out && !json) usage_error("generate needs --out OUT.bvh|OUT.gltf|OUT.glb and/or --json OUT.json");
+  const std::string* preview = get("--preview");
+  if (!out && !json && !preview)
+    usage_error("generate needs --out OUT.bvh|OUT.gltf|OUT.glb, --json OUT.json and/or --preview OUT.png|OUT.svg");
   const OutFormat format = out ? out_format(*out) : OutFormat::Bvh;
+  const ImageFormat preview_format = preview ? image_format("--preview", *preview) : ImageFormat::Png;
+  if (preview && ((out && bpc::same_file(*out, *preview)) || (json && bpc::same_file(*json, *preview))))
+    usage_error("--preview '" + *preview + "' names the same file as --out or --json");
   bool metres = false;
   if (const std::string* u = get("--units")) {
     if (*u != "cm" && *u != "m") usage_error("--units '" + *u + "': use cm or m");
@@ -249,8 +367,10 @@ int cmd_generate(const Args& a) {
   if (control) inputs.push_back(*control);
   if (out) bpc_cli::check_output(*out, inputs, "--out");
   if (json) bpc_cli::check_output(*json, inputs, "--json");
+  if (preview) bpc_cli::check_output(*preview, inputs, "--preview");
 
   const bpc::Model model = bpc::Model::load(mdir);
+  std::optional<bpc::render::Poses> ghost;  // --preview: drawn behind the motion
   bpc::Context ctx(model);
   std::vector<std::string> unknown;
   p.embedding = ctx.embed(p.text, &unknown);
@@ -273,15 +393,31 @@ int cmd_generate(const Args& a) {
     p.n_frames = *frames;
     const bpc::phase::PhaseParams ph = ctx.extract_phase(model.normalise(ref));
     p.control = model.apply_edits(ph, edits);
+    if (preview) ghost = bpc::render::poses_of(bpc::skel::read_bvh_motion(*control, model.skeleton()));
   } else {
     p.n_frames = frames.value_or(120);
     if (!edits.empty()) {
-      ctx.generate_features(p);  // the unedited motion: its phase is what the edits change
+      // the unedited motion: its phase is what the edits change (with kinematics for the preview's ghost)
+      if (preview)
+        ghost = bpc::render::poses_of(ctx.generate(p).positions, model.fps());
+      else
+        ctx.generate_features(p);
       const bpc::phase::PhaseParams ph = ctx.extract_phase();
       p.control = model.apply_edits(ph, edits);
     }
   }
   const bpc::Motion& m = ctx.generate(p);
+  std::optional<bpc::AtomicFile> preview_file;
+  if (preview) {
+    bpc::render::FilmstripOptions o;
+    o.highlight = bpc::render::part_joints(model.skeleton(), edited_parts(edits));
+    o.title = "\"" + p.text + "\"";
+    for (const auto& e : a.edits) o.title += "  " + e;
+    preview_file.emplace(*preview, "preview image");
+    preview_file->write(image_bytes(bpc::render::filmstrip(bpc::render::poses_of(m.positions, m.fps), model.skeleton(), o,
+                                                           ghost ? &*ghost : nullptr),
+                                    preview_format));
+  }
   // Both outputs are complete temporary files before either replaces its target.
   std::optional<bpc::AtomicFile> out_file, json_file;
   if (out && format == OutFormat::Bvh) out_file.emplace(*out, "BVH output"), out_file->write(model.to_bvh(m, metres));
@@ -291,11 +427,12 @@ int cmd_generate(const Args& a) {
   if (json) json_file.emplace(*json, "JSON output"), json_file->write(model.to_json(m, 1));
   if (out_file) out_file->commit();
   if (json_file) json_file->commit();
-  std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s\n", m.n_frames(),
+  if (preview_file) preview_file->commit();
+  std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s)%s%s%s%s%s%s\n", m.n_frames(),
                bpc::sampler_kind_name(p.sampler), model.steps_for(p), model.steps_for(p) == 1 ? "" : "s",
                static_cast<unsigned long long>(p.seed),
                p.control.size() ? ", phase control" : "", out ? " -> " : "", out ? out->c_str() : "",
-               json ? " -> " : "", json ? json->c_str() : "");
+               json ? " -> " : "", json ? json->c_str() : "", preview ? " -> " : "", preview ? preview->c_str() : "");
   return 0;
 }
 
@@ -303,12 +440,39 @@ int cmd_generate(const Args& a) {
 int cmd_phase(const Args& a) {
   if (a.positional.size() != 1) usage_error("phase needs exactly one BVH file (bpc phase REF.bvh [--json])");
   const std::string path = a.positional[0];
+  const auto plot_it = a.single.find("--plot"), cmp_it = a.single.find("--compare");
+  const std::string* plot = plot_it == a.single.end() ? nullptr : &plot_it->second;
+  const std::string* compare = cmp_it == a.single.end() ? nullptr : &cmp_it->second;
+  if (compare && !plot) usage_error("--compare needs --plot OUT.png|OUT.svg");
+  const ImageFormat plot_format = plot ? image_format("--plot", *plot) : ImageFormat::Png;
   require_file(path, "BVH file");
-  const bpc::Model model = bpc::Model::load(model_dir(a));
+  if (compare) require_file(*compare, "comparison BVH");
+  const std::string mdir = model_dir(a);
+  if (plot) {
+    std::vector<std::string> inputs = bpc_cli::model_files(mdir);
+    inputs.push_back(path);
+    if (compare) inputs.push_back(*compare);
+    bpc_cli::check_output(*plot, inputs, "--plot");
+  }
+  const bpc::Model model = bpc::Model::load(mdir);
   bpc::Context ctx(model);
   const bpc::Mat f = model.load_bvh_features(path);
   const bpc::phase::PhaseParams p = ctx.extract_phase(model.normalise(f));
   const auto& parts = model.body_parts().parts();
+  if (plot) {
+    std::optional<bpc::phase::PhaseParams> p2;
+    if (compare) p2 = ctx.extract_phase(model.normalise(model.load_bvh_features(*compare)));
+    std::vector<bpc::render::PhaseSeries> series = {{fs::path(path).filename().string(), &p}};
+    if (p2) series.push_back({fs::path(*compare).filename().string(), &*p2});
+    bpc::render::PhasePlotOptions o;
+    o.parts = parts;
+    o.fps = model.fps();
+    o.title = "phase parameters per body part (" + model.name() + ")";
+    bpc::AtomicFile file(*plot, "plot output");
+    file.write(image_bytes(bpc::render::phase_plot(series, o), plot_format));
+    file.commit();
+    std::fprintf(stderr, "plotted A, F, S of %d parts x %d channels -> %s\n", p.n_parts, p.n_channels, plot->c_str());
+  }
   const int T = p.n_frames(), K = p.n_channels;
   const bpc::Mat* mats[4] = {&p.A, &p.F, &p.S, &p.B};
   const char* names[4] = {"A", "F", "S", "B"};
@@ -479,8 +643,11 @@ int main(int argc, char** argv) {
     if (s == "-h" || s == "--help" || (i == 1 && s == "help")) {
       const std::string cmd = i > 1 ? argv[1] : "";
       if (cmd == "generate") return print_generate_help(argc, argv);
-      std::fputs(cmd == "phase" ? kPhaseUsage : cmd == "inspect" ? kInspectUsage : cmd == "version" ? kVersionUsage
-                                                                                                   : kUsage,
+      std::fputs(cmd == "phase"     ? kPhaseUsage
+                 : cmd == "render"  ? kRenderUsage
+                 : cmd == "inspect" ? kInspectUsage
+                 : cmd == "version" ? kVersionUsage
+                                    : kUsage,
                  stdout);
       return 0;
     }
@@ -494,6 +661,7 @@ int main(int argc, char** argv) {
     if (a.command == "generate") return cmd_generate(a);
     if (a.command == "phase") return cmd_phase(a);
     if (a.command == "inspect") return cmd_inspect(a);
+    if (a.command == "render") return cmd_render(a);
     std::printf("bpc %s\n", bpc::version());
     return 0;
   });
