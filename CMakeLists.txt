@@ -80,25 +80,50 @@ set_target_properties(bpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
 target_link_libraries(bpc_objects PRIVATE bpc_headers bpc_native bpc_warnings)
 target_include_directories(bpc_objects PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_definitions(bpc_objects PRIVATE BPC_BUILDING_LIBRARY $<$<BOOL:${BUILD_SHARED_LIBS}>:BPC_SHARED>)
+# The allocator hook of a shared libbpc (bpc_set_allocator): src/shared/alloc_wrap.cpp, and the linker binds the
+# malloc / calloc / realloc / free calls of bpc's objects to it (--wrap; GNU ld, gold and lld on ELF systems).
+# The static libbpc.a has neither (its allocations are the program's own; bpc_set_allocator: unsupported).
+if(CMAKE_SYSTEM_NAME MATCHES "Linux|BSD|GNU")
+  set(BPC_ELF_SHARED ON)
+  add_library(bpc_alloc_wrap OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/shared/alloc_wrap.cpp)
+  set_target_properties(bpc_alloc_wrap PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+    VISIBILITY_INLINES_HIDDEN ON)
+  target_include_directories(bpc_alloc_wrap PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_compile_features(bpc_alloc_wrap PRIVATE cxx_std_17)
+  target_link_libraries(bpc_alloc_wrap PRIVATE bpc_warnings)
+  set(BPC_SHARED_OBJECTS $<TARGET_OBJECTS:bpc_objects> $<TARGET_OBJECTS:bpc_alloc_wrap>)
+else()
+  set(BPC_ELF_SHARED OFF)
+  set(BPC_SHARED_OBJECTS $<TARGET_OBJECTS:bpc_objects>)
+endif()
+# The link options of a shared libbpc: export bpc_* only (the template instantiations of namespace std keep
+# default visibility otherwise), no undefined symbols, and the allocator hook's --wrap.
+function(bpc_shared_link_options target)
+  if(BPC_ELF_SHARED)
+    target_link_options(${target} PRIVATE "LINKER:--version-script=${PROJECT_SOURCE_DIR}/cmake/bpc.map"
+      "LINKER:--exclude-libs,ALL" "LINKER:--no-undefined"
+      "LINKER:--wrap=malloc,--wrap=free,--wrap=calloc,--wrap=realloc")
+    set_property(TARGET ${target} APPEND PROPERTY LINK_DEPENDS ${PROJECT_SOURCE_DIR}/cmake/bpc.map)
+  endif()
+endfunction()
 # bpc::default_model_dirs(): the installed model relative to the installed library and programs.
 file(RELATIVE_PATH _bpc_rel_lib ${CMAKE_INSTALL_FULL_LIBDIR} ${CMAKE_INSTALL_FULL_DATADIR}/bpc/model)
 file(RELATIVE_PATH _bpc_rel_bin ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_DATADIR}/bpc/model)
 set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/pipeline.cpp APPEND PROPERTY COMPILE_DEFINITIONS
   BPC_MODEL_REL_FROM_LIB="${_bpc_rel_lib}" BPC_MODEL_REL_FROM_BIN="${_bpc_rel_bin}")
 
-add_library(bpc $<TARGET_OBJECTS:bpc_objects>)
+if(BUILD_SHARED_LIBS)
+  add_library(bpc ${BPC_SHARED_OBJECTS})
+else()
+  add_library(bpc $<TARGET_OBJECTS:bpc_objects>)
+endif()
 target_include_directories(bpc PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(bpc PRIVATE ZLIB::ZLIB OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
 set_target_properties(bpc PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
   LINKER_LANGUAGE CXX EXPORT_NAME bpc)
 if(BUILD_SHARED_LIBS)
-  if(CMAKE_SYSTEM_NAME MATCHES "Linux|BSD|GNU")
-    # Export bpc_* only (the template instantiations of namespace std keep default visibility otherwise).
-    target_link_options(bpc PRIVATE "LINKER:--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/bpc.map"
-      "LINKER:--exclude-libs,ALL" "LINKER:--no-undefined")
-    set_property(TARGET bpc APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmake/bpc.map)
-  endif()
+  bpc_shared_link_options(bpc)
   # A consumer's BPC_API means "import from the shared library" (bpc.h; matters on Windows).
   target_compile_definitions(bpc INTERFACE BPC_SHARED)
   # The shared library hides the C++ API: bpc's C++ programs link the same objects as a static archive.
@@ -109,6 +134,23 @@ else()
   target_link_libraries(bpc_cxx INTERFACE bpc bpc_headers bpc_native)
 endif()
 add_library(bpc::bpc ALIAS bpc)
+# The shared flavour a build's tests check (BPC_SHARED_TARGET): the library itself, or in a static build the same
+# objects linked as build/shared/libbpc.so (tests only, never installed): the export check (nm -D) and the
+# allocator hook's C test run on it whichever flavour is built.
+if(BUILD_SHARED_LIBS)
+  set(BPC_SHARED_TARGET bpc)
+elseif(BPC_BUILD_TESTS AND BPC_ELF_SHARED)
+  add_library(bpc_test_shared SHARED ${BPC_SHARED_OBJECTS})
+  target_include_directories(bpc_test_shared PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(bpc_test_shared PRIVATE ZLIB::ZLIB OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+  target_compile_definitions(bpc_test_shared INTERFACE BPC_SHARED)
+  set_target_properties(bpc_test_shared PROPERTIES OUTPUT_NAME bpc VERSION ${PROJECT_VERSION}
+    SOVERSION ${PROJECT_VERSION_MAJOR} LINKER_LANGUAGE CXX LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/shared)
+  bpc_shared_link_options(bpc_test_shared)
+  set(BPC_SHARED_TARGET bpc_test_shared)
+else()
+  set(BPC_SHARED_TARGET "")
+endif()
 
 # The bpc command-line program (tools/cli).
 if(BPC_BUILD_TOOLS)

@@ -14,6 +14,11 @@
 #include "bpc/pipeline.hpp"
 #include "bpc/skeleton/gltf.hpp"
 
+// The allocator hook of the shared library (src/shared/alloc_wrap.cpp, linked into libbpc.so only, whose malloc /
+// free calls it binds with --wrap); a null address in the static library (bpc_set_allocator: unsupported).
+extern "C" __attribute__((weak, visibility("hidden"))) int bpc_detail_install_allocator(bpc_alloc_fn, bpc_free_fn,
+                                                                                         void*);
+
 struct bpc_model {
   bpc::Model model;
 };
@@ -602,6 +607,21 @@ void bpc_set_log_callback(bpc_log_fn fn, void* user) {
   std::lock_guard<std::mutex> lock(g_log_mutex);
   g_log_fn = fn;
   g_log_user = user;
+}
+
+bpc_status bpc_set_allocator(bpc_alloc_fn alloc, bpc_free_fn free_fn, void* user) {
+  if ((alloc == nullptr) != (free_fn == nullptr))
+    return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_set_allocator: ") + (alloc ? "free_fn" : "alloc") +
+                                                   " is NULL (give both functions, or both NULL for malloc / free)");
+  if (!bpc_detail_install_allocator && !alloc) return BPC_OK;  // malloc / free: what the static library uses
+  if (!bpc_detail_install_allocator)
+    return set_error(BPC_ERR_UNSUPPORTED,
+                     "bpc_set_allocator: this bpc is the static library (libbpc.a), whose allocations are the "
+                     "program's own, or a shared library of a platform without the hook; the allocator hook needs "
+                     "the shared libbpc.so (BUILD_SHARED_LIBS=ON) on GNU/Linux");
+  if (bpc_detail_install_allocator(alloc, free_fn, user) != 0)
+    return set_error(BPC_ERR_OUT_OF_MEMORY, "bpc_set_allocator: out of memory");
+  return BPC_OK;
 }
 
 bpc_status bpc_default_model_dir(char* out, size_t capacity) {

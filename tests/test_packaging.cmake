@@ -6,8 +6,12 @@
 #                          and C++ consumer projects (examples/consumer_c, examples/consumer_cpp) are configured
 #                          with find_package(bpc CONFIG), built and run; and the C consumer is compiled by hand
 #                          with the flags of pkg-config --cflags --libs bpc (when pkg-config exists) and run.
-#      shared_exports      (BUILD_SHARED_LIBS only) nm -D --defined-only libbpc.so lists exactly the BPC_API
-#                          functions of bpc.h: every symbol starts with bpc_ and every declared one is there.
+#      shared_exports      nm -D --defined-only libbpc.so (the library, or build/shared/libbpc.so of a static
+#                          build) lists exactly the BPC_API functions of bpc.h: every symbol starts with bpc_ and
+#                          every declared one is there; and it imports no C library function that returns a block
+#                          for the caller to free() (the allocator hook binds bpc's free() calls, alloc_wrap.cpp).
+#      c_api_alloc         tests/test_c_alloc.c (C89) against the shared library: counting allocators through
+#                          bpc_set_allocator; c_api_alloc_static: the static library refuses the hook.
 #      c_api_hooks         tests/test_c_hooks.c (C89): skeleton query, unknown words, threads, progress / cancel,
 #                          log callback, glTF / metres BVH writers, default model directory.
 #      docs_api_blocks     tests/test_docs.cmake: the C and C++ code blocks of docs/api.md compile.
@@ -73,6 +77,14 @@ endif()
     endforeach()
     list(LENGTH declared nd)
     message("libbpc exports ${n} symbols; bpc.h declares ${nd} BPC_API functions")
+    # every function bpc.h declares is BPC_API (a plain declaration would be hidden in libbpc.so)
+    string(REGEX MATCHALL "\n[A-Za-z_][^\n(;]* [*]?bpc_[a-z0-9_]+\\(" all_decls "${header}")
+    foreach(d IN LISTS all_decls)
+      string(STRIP "${d}" d)
+      if(NOT d MATCHES "^(BPC_API|typedef) ")
+        message(FATAL_ERROR "bpc.h declares '${d}' without BPC_API (not exported by libbpc.so)")
+      endif()
+    endforeach()
     foreach(s IN LISTS exported)
       if(NOT s MATCHES "^bpc_")
         message(FATAL_ERROR "libbpc exports '${s}', which is not part of the C API (bpc_*)")
@@ -89,6 +101,15 @@ endif()
     if(nd LESS 21)
       message(FATAL_ERROR "bpc.h parse found only ${nd} BPC_API functions")
     endif()
+    # blocks that libc hands to the caller to free(): bpc's free() is the allocator hook's (alloc_wrap.cpp)
+    run(${NM} -D --undefined-only ${LIB})
+    foreach(fn strdup strndup wcsdup realpath canonicalize_file_name get_current_dir_name getline getdelim asprintf
+               vasprintf open_memstream scandir tempnam backtrace_symbols posix_memalign aligned_alloc memalign
+               valloc pvalloc)
+      if(run_out MATCHES "[ \t]U ${fn}(@|\n|$)")
+        message(FATAL_ERROR "libbpc imports ${fn}, whose result would be freed through the allocator hook")
+      endif()
+    endforeach()
     return()
   endif()
 
@@ -211,9 +232,27 @@ else()
       -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
     set_tests_properties(packaging_install PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1500)
   endif()
-  if(BUILD_SHARED_LIBS)
-    add_test(NAME shared_exports COMMAND ${CMAKE_COMMAND} -DCASE=exports -DLIB=$<TARGET_FILE:bpc>
+  if(BPC_SHARED_TARGET)
+    add_test(NAME shared_exports COMMAND ${CMAKE_COMMAND} -DCASE=exports -DLIB=$<TARGET_FILE:${BPC_SHARED_TARGET}>
       -DSRC=${PROJECT_SOURCE_DIR} -P ${_pk})
+    # the allocator hook, from C89, against the shared library
+    add_executable(bpc_c_alloc_test test_c_alloc.c)
+    target_link_libraries(bpc_c_alloc_test PRIVATE ${BPC_SHARED_TARGET})
+    set_target_properties(bpc_c_alloc_test PROPERTIES C_STANDARD 90 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+    target_compile_options(bpc_c_alloc_test PRIVATE -Wall -Wextra -pedantic -Werror)
+    target_compile_definitions(bpc_c_alloc_test PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
+    add_test(NAME c_api_alloc COMMAND bpc_c_alloc_test)
+    set_tests_properties(c_api_alloc PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+  endif()
+  if(NOT BUILD_SHARED_LIBS)
+    add_executable(bpc_c_alloc_static_test test_c_alloc.c)
+    target_link_libraries(bpc_c_alloc_static_test PRIVATE bpc)
+    set_target_properties(bpc_c_alloc_static_test PROPERTIES C_STANDARD 90 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+      LINKER_LANGUAGE CXX)
+    target_compile_options(bpc_c_alloc_static_test PRIVATE -Wall -Wextra -pedantic -Werror)
+    target_compile_definitions(bpc_c_alloc_static_test PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}" BPC_EXPECT_STATIC=1)
+    add_test(NAME c_api_alloc_static COMMAND bpc_c_alloc_static_test)
+    set_tests_properties(c_api_alloc_static PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
   endif()
   # the engine hooks of the C API, from C89
   add_executable(bpc_c_hooks_test test_c_hooks.c)

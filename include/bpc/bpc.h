@@ -136,7 +136,7 @@ typedef struct bpc_phase {
 
 /* Floats of the initial noise z_T (and of each LCM re-noising) for a clip of n_frames frames: latent tokens of
  * n_frames (n_latent, or ceil(n_frames / frames_per_token)) * latent_dim (0 on error). */
-size_t bpc_noise_size(const bpc_model* model, int n_frames);
+BPC_API size_t bpc_noise_size(const bpc_model* model, int n_frames);
 
 /* Floats per parameter (A, F, S or B) of a clip of n_frames frames: n_frames * parts * channels (0 on error). */
 BPC_API size_t bpc_phase_size(const bpc_model* model, int n_frames);
@@ -269,6 +269,30 @@ BPC_API bpc_status bpc_context_set_progress(bpc_context* ctx, bpc_progress_fn fn
 typedef enum bpc_log_level { BPC_LOG_ERROR = 0, BPC_LOG_WARNING = 1, BPC_LOG_INFO = 2 } bpc_log_level;
 typedef void (*bpc_log_fn)(bpc_log_level level, const char* message, void* user);
 BPC_API void bpc_set_log_callback(bpc_log_fn fn, void* user);
+
+/* Allocator hook: the heap blocks of bpc's matrices - model weights, context workspaces and scratch, generated
+ * motions, phase parameters, every block bpc's own code takes with malloc / calloc / realloc / free (Eigen
+ * storage) - come from alloc(size, user) and go back through free_fn(ptr, user) (realloc = alloc + copy + free).
+ * Not routed: small bookkeeping made with C++ operator new (strings, vectors, maps, parsed JSON, the transient
+ * .npz read buffers while loading) and the allocations inside the C++ runtime, OpenMP and zlib.
+ *   - alloc must return memory aligned like malloc's (16 bytes) or NULL (the call in progress then fails with
+ *     BPC_ERR_OUT_OF_MEMORY and leaves things as they were, see docs/api.md "Guarantees"); bpc asks for 16
+ *     bytes more than each block (a header that records the allocator of the block).
+ *   - Each block is freed by the allocator it came from, so the hook may be set or changed at any time; the
+ *     functions and `user` must stay usable until every block taken through them is freed: until every model
+ *     and context created or used while they were set is freed. Usually: call it once, before bpc_model_load.
+ *   - Process-wide. The switch itself is atomic (any thread may call it), but alloc / free_fn are called from
+ *     every thread that calls into bpc and from OpenMP worker threads, at the same time: they must be
+ *     thread-safe.
+ *   - alloc and free_fn both NULL: back to malloc / free (the default). Exactly one NULL:
+ *     BPC_ERR_INVALID_ARGUMENT.
+ *   - Supported by the shared libbpc.so on GNU/Linux (its calls to malloc, calloc, realloc and free are bound to
+ *     the hook at link time). With the static libbpc.a, bpc's code is part of the program and its allocations are
+ *     the program's own (replace malloc to route them): bpc_set_allocator returns BPC_ERR_UNSUPPORTED (BPC_OK for
+ *     NULL, NULL). */
+typedef void* (*bpc_alloc_fn)(size_t size, void* user);
+typedef void (*bpc_free_fn)(void* ptr, void* user);
+BPC_API bpc_status bpc_set_allocator(bpc_alloc_fn alloc, bpc_free_fn free_fn, void* user);
 
 /* The default model directory into out[capacity] (NUL-terminated): $BPC_MODEL_DIR (else $BPC_MODEL) when set,
  * else the first of LIBDIR/../share/bpc/model next to libbpc.so (or BINDIR/../share/bpc/model next to a
