@@ -74,12 +74,25 @@ target_compile_options(bpc_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-unkn
 #   bpc_cxx   what bpc's own C++ programs (CLI, tests, benchmarks) link: the library with its C++ API (a static
 #             archive of the same objects when bpc is shared) + bpc::headers + the native options.
 file(GLOB BPC_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(bpc_objects OBJECT ${BPC_SOURCES})
-set_target_properties(bpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
-  C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
-target_link_libraries(bpc_objects PRIVATE bpc_headers bpc_native bpc_warnings)
-target_include_directories(bpc_objects PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_compile_definitions(bpc_objects PRIVATE BPC_BUILDING_LIBRARY $<$<BOOL:${BUILD_SHARED_LIBS}>:BPC_SHARED>)
+# BPC_PREBUILT_OBJECTS: the objects of src/*.cpp compiled by another build of the same sources with the same
+# compiler, options and install directories (the packaging_other_flavour ctest builds the other library flavour
+# from the objects of the build under test, so it compiles nothing). The objects of a static and a shared
+# libbpc are the same (position-independent, hidden visibility) except on Windows (BPC_SHARED: dllexport).
+set(BPC_PREBUILT_OBJECTS "" CACHE STRING "Prebuilt objects of src/*.cpp (';'-list) instead of compiling them (tests)")
+if(BPC_PREBUILT_OBJECTS)
+  if(WIN32)
+    message(FATAL_ERROR "bpc: BPC_PREBUILT_OBJECTS is not supported on Windows (the flavours' objects differ)")
+  endif()
+  add_library(bpc_objects OBJECT IMPORTED)
+  set_property(TARGET bpc_objects PROPERTY IMPORTED_OBJECTS ${BPC_PREBUILT_OBJECTS})
+else()
+  add_library(bpc_objects OBJECT ${BPC_SOURCES})
+  set_target_properties(bpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
+    C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+  target_link_libraries(bpc_objects PRIVATE bpc_headers bpc_native bpc_warnings)
+  target_include_directories(bpc_objects PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_compile_definitions(bpc_objects PRIVATE BPC_BUILDING_LIBRARY $<$<BOOL:${BUILD_SHARED_LIBS}>:BPC_SHARED>)
+endif()
 # The allocator hook of a shared libbpc (bpc_set_allocator): src/shared/alloc_wrap.cpp, and the linker binds the
 # malloc / calloc / realloc / free calls of bpc's objects to it (--wrap; GNU ld, gold and lld on ELF systems).
 # The static libbpc.a has neither (its allocations are the program's own; bpc_set_allocator: unsupported).
@@ -128,6 +141,10 @@ if(BUILD_SHARED_LIBS)
   target_compile_definitions(bpc INTERFACE BPC_SHARED)
   # The shared library hides the C++ API: bpc's C++ programs link the same objects as a static archive.
   add_library(bpc_cxx STATIC $<TARGET_OBJECTS:bpc_objects>)
+  set_target_properties(bpc_cxx PROPERTIES LINKER_LANGUAGE CXX)  # (no sources of its own with BPC_PREBUILT_OBJECTS)
+  if(NOT BPC_BUILD_TOOLS AND NOT BPC_BUILD_TESTS AND NOT BPC_BUILD_BENCHMARKS)
+    set_target_properties(bpc_cxx PROPERTIES EXCLUDE_FROM_ALL ON)  # nothing of bpc's own links it
+  endif()
   target_link_libraries(bpc_cxx PUBLIC bpc_headers bpc_native ${CMAKE_DL_LIBS})
 else()
   add_library(bpc_cxx INTERFACE)

@@ -6,6 +6,11 @@
 #                          and C++ consumer projects (examples/consumer_c, examples/consumer_cpp) are configured
 #                          with find_package(bpc CONFIG), built and run; and the C consumer is compiled by hand
 #                          with the flags of pkg-config --cflags --libs bpc (when pkg-config exists) and run.
+#      packaging_other_flavour  the other library flavour (shared in a static build, static in a shared one) from
+#                          the objects of this build (BPC_PREBUILT_OBJECTS: nothing of src/ is compiled again), no
+#                          CLI: configured, built, installed into a scratch prefix, then the consumer projects and
+#                          the pkg-config builds of the install case against it. With packaging_install, both
+#                          flavours are tested end to end whichever one CI builds.
 #      shared_exports      nm -D --defined-only libbpc.so (the library, or build/shared/libbpc.so of a static
 #                          build) lists exactly the BPC_API functions of bpc.h: every symbol starts with bpc_ and
 #                          every declared one is there; and it imports no C library function that returns a block
@@ -113,15 +118,51 @@ endif()
     return()
   endif()
 
-  # CASE install
+  if(CASE STREQUAL "other")
+    # the other flavour from this build's objects, then the install case on it (without the CLI)
+    file(REMOVE_RECURSE "${WORK}")
+    file(MAKE_DIRECTORY "${WORK}")
+    string(REPLACE "|" ";" objects "${OBJECTS}")
+    foreach(o IN LISTS objects)
+      if(NOT EXISTS "${o}")
+        message(FATAL_ERROR "object '${o}' of the build under test is missing")
+      endif()
+    endforeach()
+    file(WRITE "${WORK}/init.cmake" "set(BPC_PREBUILT_OBJECTS \"${objects}\" CACHE STRING \"\")\n")
+    set(gen "")
+    if(GENERATOR)
+      set(gen -G "${GENERATOR}")
+    endif()
+    run(${CMAKE_COMMAND} ${gen} -C "${WORK}/init.cmake" -S "${SRC}" -B "${WORK}/build" -DBUILD_SHARED_LIBS=${SHARED}
+        -DBPC_BUILD_TESTS=OFF -DBPC_BUILD_BENCHMARKS=OFF -DBPC_BUILD_TOOLS=OFF -DBPC_BUILD_EXAMPLES=OFF
+        -DBPC_NATIVE=${NATIVE} -DCMAKE_BUILD_TYPE=${CONFIG} "-DCMAKE_C_COMPILER=${CC}" "-DCMAKE_CXX_COMPILER=${CXX}"
+        -DCMAKE_INSTALL_LIBDIR=${LIBDIR} -DCMAKE_INSTALL_BINDIR=${BINDIR} -DCMAKE_INSTALL_DATADIR=${DATADIR})
+    run(${CMAKE_COMMAND} --build "${WORK}/build" --config "${CONFIG}")
+    file(GLOB_RECURSE compiled "${WORK}/build/CMakeFiles/bpc_objects.dir/*.o")
+    if(compiled)
+      message(FATAL_ERROR "the other flavour compiled src/ again: ${compiled}")
+    endif()
+    set(BUILD "${WORK}/build")
+    set(WORK "${WORK}/install")
+    set(HAS_CLI OFF)
+  endif()
+
+  # CASE install (and the end of CASE other)
+  if(NOT DEFINED HAS_CLI)
+    set(HAS_CLI ON)
+  endif()
   set(prefix "${WORK}/prefix")
   file(REMOVE_RECURSE "${WORK}")
   file(MAKE_DIRECTORY "${WORK}")
   run(${CMAKE_COMMAND} --install "${BUILD}" --prefix "${prefix}" --config "${CONFIG}")
   # the installed files (libdir as the build's GNUInstallDirs: lib, lib64 or lib/<multiarch>)
+  set(cli_file "")
+  if(HAS_CLI)
+    set(cli_file bin/bpc)
+  endif()
   foreach(f include/bpc/bpc.h include/bpc/pipeline.hpp include/bpc/skeleton/gltf.hpp ${LIBDIR}/cmake/bpc/bpcConfig.cmake
             ${LIBDIR}/cmake/bpc/bpcConfigVersion.cmake ${LIBDIR}/cmake/bpc/bpcTargets.cmake ${LIBDIR}/pkgconfig/bpc.pc
-            bin/bpc share/bpc/model/model.json share/bpc/model/skeleton.json)
+            ${cli_file} share/bpc/model/model.json share/bpc/model/skeleton.json)
     if(NOT EXISTS "${prefix}/${f}")
       message(FATAL_ERROR "not installed: ${f}")
     endif()
@@ -152,13 +193,17 @@ endif()
   # the installed CLI finds the installed model by itself
   unset(ENV{BPC_MODEL_DIR})
   unset(ENV{BPC_MODEL})
-  run("${prefix}/bin/bpc" inspect)
-  if(NOT run_out MATCHES "prefix/share/bpc/model")
-    message(FATAL_ERROR "the installed bpc did not use PREFIX/share/bpc/model")
-  endif()
-  run("${prefix}/bin/bpc" generate --help)
-  if(NOT run_out MATCHES "--frames     1 \\.\\. [0-9]+")
-    message(FATAL_ERROR "bpc generate --help shows no model limits")
+  if(HAS_CLI)
+    run("${prefix}/bin/bpc" inspect)
+    if(NOT run_out MATCHES "prefix/share/bpc/model")
+      message(FATAL_ERROR "the installed bpc did not use PREFIX/share/bpc/model")
+    endif()
+    run("${prefix}/bin/bpc" generate --help)
+    if(NOT run_out MATCHES "--frames     1 \\.\\. [0-9]+")
+      message(FATAL_ERROR "bpc generate --help shows no model limits")
+    endif()
+  elseif(EXISTS "${prefix}/bin/bpc")
+    message(FATAL_ERROR "bin/bpc was installed by a build without the CLI")
   endif()
 
   # find_package(bpc CONFIG): the C and the C++ consumer projects
@@ -231,6 +276,20 @@ else()
       -DMODEL=${BPC_DATA_DIR}/test_model "-DGENERATOR=${CMAKE_GENERATOR}" -DCC=${CMAKE_C_COMPILER}
       -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
     set_tests_properties(packaging_install PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1500)
+    if(NOT BPC_PREBUILT_OBJECTS AND NOT WIN32)
+      if(BUILD_SHARED_LIBS)
+        set(_other OFF)
+      else()
+        set(_other ON)
+      endif()
+      add_test(NAME packaging_other_flavour COMMAND ${CMAKE_COMMAND} -DCASE=other -DSHARED=${_other}
+        "-DOBJECTS=$<JOIN:$<TARGET_OBJECTS:bpc_objects>,|>" -DSRC=${PROJECT_SOURCE_DIR}
+        -DWORK=${CMAKE_CURRENT_BINARY_DIR}/packaging_other -DCONFIG=$<CONFIG> -DNATIVE=${BPC_NATIVE}
+        -DLIBDIR=${CMAKE_INSTALL_LIBDIR} -DBINDIR=${CMAKE_INSTALL_BINDIR} -DDATADIR=${CMAKE_INSTALL_DATADIR}
+        -DSOVERSION=${_bpc_soversion} -DMODEL=${BPC_DATA_DIR}/test_model "-DGENERATOR=${CMAKE_GENERATOR}"
+        -DCC=${CMAKE_C_COMPILER} -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
+      set_tests_properties(packaging_other_flavour PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1500)
+    endif()
   endif()
   if(BPC_SHARED_TARGET)
     add_test(NAME shared_exports COMMAND ${CMAKE_COMMAND} -DCASE=exports -DLIB=$<TARGET_FILE:${BPC_SHARED_TARGET}>
