@@ -6,8 +6,17 @@
 #                          and C++ consumer projects (examples/consumer_c, examples/consumer_cpp) are configured
 #                          with find_package(bpc CONFIG), built and run; and the C consumer is compiled by hand
 #                          with the flags of pkg-config --cflags --libs bpc (when pkg-config exists) and run.
-#      shared_exports      (BUILD_SHARED_LIBS only) nm -D --defined-only libbpc.so lists exactly the BPC_API
-#                          functions of bpc.h: every symbol starts with bpc_ and every declared one is there.
+#      packaging_other_flavour  the other library flavour (shared in a static build, static in a shared one) from
+#                          the objects of this build (BPC_PREBUILT_OBJECTS: nothing of src/ is compiled again), no
+#                          CLI: configured, built, installed into a scratch prefix, then the consumer projects and
+#                          the pkg-config builds of the install case against it. With packaging_install, both
+#                          flavours are tested end to end whichever one CI builds.
+#      shared_exports      nm -D --defined-only libbpc.so (the library, or build/shared/libbpc.so of a static
+#                          build) lists exactly the BPC_API functions of bpc.h: every symbol starts with bpc_ and
+#                          every declared one is there; and it imports no C library function that returns a block
+#                          for the caller to free() (the allocator hook binds bpc's free() calls, alloc_wrap.cpp).
+#      c_api_alloc         tests/test_c_alloc.c (C89) against the shared library: counting allocators through
+#                          bpc_set_allocator; c_api_alloc_static: the static library refuses the hook.
 #      c_api_hooks         tests/test_c_hooks.c (C89): skeleton query, unknown words, threads, progress / cancel,
 #                          log callback, glTF / metres BVH writers, default model directory.
 #      docs_api_blocks     tests/test_docs.cmake: the C and C++ code blocks of docs/api.md compile.
@@ -15,18 +24,10 @@
 #                          are set up, bpc::bpc has no compile options / definitions, and the parent's target
 #                          compiles without -march=native, -fopenmp or the Eigen definition.
 #      c_header_strict     bpc.h compiles as C89, C99 and C11 with -pedantic -Werror -Wall -Wextra.
-# 2. run as a script: cmake -DCASE=install|subproject|exports|header ... -P test_packaging.cmake.
+# 2. run as a script: cmake -DCASE=install|other|subproject|exports|header ... -P test_packaging.cmake.
 if(CMAKE_SCRIPT_MODE_FILE)
   cmake_policy(VERSION 3.18)  # IN_LIST
-  function(run)
-    execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
-    string(REPLACE ";" " " cmd "${ARGN}")
-    message("$ ${cmd}\n${out}${err}")
-    if(NOT rc EQUAL 0)
-      message(FATAL_ERROR "failed (exit ${rc}): ${cmd}")
-    endif()
-    set(run_out "${out}${err}" PARENT_SCOPE)
-  endfunction()
+  include(${CMAKE_CURRENT_LIST_DIR}/script_run.cmake)  # run()
 
   if(CASE STREQUAL "header")
     file(WRITE "${WORK}/header.c" "#include \"bpc/bpc.h\"\nint main(void) { return bpc_version() == 0; }\n")
@@ -81,6 +82,14 @@ endif()
     endforeach()
     list(LENGTH declared nd)
     message("libbpc exports ${n} symbols; bpc.h declares ${nd} BPC_API functions")
+    # every function bpc.h declares is BPC_API (a plain declaration would be hidden in libbpc.so)
+    string(REGEX MATCHALL "\n[A-Za-z_][^\n(;]* [*]?bpc_[a-z0-9_]+\\(" all_decls "${header}")
+    foreach(d IN LISTS all_decls)
+      string(STRIP "${d}" d)
+      if(NOT d MATCHES "^(BPC_API|typedef) ")
+        message(FATAL_ERROR "bpc.h declares '${d}' without BPC_API (not exported by libbpc.so)")
+      endif()
+    endforeach()
     foreach(s IN LISTS exported)
       if(NOT s MATCHES "^bpc_")
         message(FATAL_ERROR "libbpc exports '${s}', which is not part of the C API (bpc_*)")
@@ -97,18 +106,63 @@ endif()
     if(nd LESS 21)
       message(FATAL_ERROR "bpc.h parse found only ${nd} BPC_API functions")
     endif()
+    # blocks that libc hands to the caller to free(): bpc's free() is the allocator hook's (alloc_wrap.cpp)
+    run(${NM} -D --undefined-only ${LIB})
+    foreach(fn strdup strndup wcsdup realpath canonicalize_file_name get_current_dir_name getline getdelim asprintf
+               vasprintf open_memstream scandir tempnam backtrace_symbols posix_memalign aligned_alloc memalign
+               valloc pvalloc)
+      if(run_out MATCHES "[ \t]U ${fn}(@|\n|$)")
+        message(FATAL_ERROR "libbpc imports ${fn}, whose result would be freed through the allocator hook")
+      endif()
+    endforeach()
     return()
   endif()
 
-  # CASE install
+  if(CASE STREQUAL "other")
+    # the other flavour from this build's objects, then the install case on it (without the CLI)
+    file(REMOVE_RECURSE "${WORK}")
+    file(MAKE_DIRECTORY "${WORK}")
+    string(REPLACE "|" ";" objects "${OBJECTS}")
+    foreach(o IN LISTS objects)
+      if(NOT EXISTS "${o}")
+        message(FATAL_ERROR "object '${o}' of the build under test is missing")
+      endif()
+    endforeach()
+    file(WRITE "${WORK}/init.cmake" "set(BPC_PREBUILT_OBJECTS \"${objects}\" CACHE STRING \"\")\n")
+    set(gen "")
+    if(GENERATOR)
+      set(gen -G "${GENERATOR}")
+    endif()
+    run(${CMAKE_COMMAND} ${gen} -C "${WORK}/init.cmake" -S "${SRC}" -B "${WORK}/build" -DBUILD_SHARED_LIBS=${SHARED}
+        -DBPC_BUILD_TESTS=OFF -DBPC_BUILD_BENCHMARKS=OFF -DBPC_BUILD_TOOLS=OFF -DBPC_BUILD_EXAMPLES=OFF
+        -DBPC_NATIVE=${NATIVE} -DCMAKE_BUILD_TYPE=${CONFIG} "-DCMAKE_C_COMPILER=${CC}" "-DCMAKE_CXX_COMPILER=${CXX}"
+        -DCMAKE_INSTALL_LIBDIR=${LIBDIR} -DCMAKE_INSTALL_BINDIR=${BINDIR} -DCMAKE_INSTALL_DATADIR=${DATADIR})
+    run(${CMAKE_COMMAND} --build "${WORK}/build" --config "${CONFIG}")
+    file(GLOB_RECURSE compiled "${WORK}/build/CMakeFiles/bpc_objects.dir/*.o")
+    if(compiled)
+      message(FATAL_ERROR "the other flavour compiled src/ again: ${compiled}")
+    endif()
+    set(BUILD "${WORK}/build")
+    set(WORK "${WORK}/install")
+    set(HAS_CLI OFF)
+  endif()
+
+  # CASE install (and the end of CASE other)
+  if(NOT DEFINED HAS_CLI)
+    set(HAS_CLI ON)
+  endif()
   set(prefix "${WORK}/prefix")
   file(REMOVE_RECURSE "${WORK}")
   file(MAKE_DIRECTORY "${WORK}")
   run(${CMAKE_COMMAND} --install "${BUILD}" --prefix "${prefix}" --config "${CONFIG}")
   # the installed files (libdir as the build's GNUInstallDirs: lib, lib64 or lib/<multiarch>)
+  set(cli_file "")
+  if(HAS_CLI)
+    set(cli_file bin/bpc)
+  endif()
   foreach(f include/bpc/bpc.h include/bpc/pipeline.hpp include/bpc/skeleton/gltf.hpp ${LIBDIR}/cmake/bpc/bpcConfig.cmake
             ${LIBDIR}/cmake/bpc/bpcConfigVersion.cmake ${LIBDIR}/cmake/bpc/bpcTargets.cmake ${LIBDIR}/pkgconfig/bpc.pc
-            bin/bpc share/bpc/model/model.json share/bpc/model/skeleton.json)
+            ${cli_file} share/bpc/model/model.json share/bpc/model/skeleton.json)
     if(NOT EXISTS "${prefix}/${f}")
       message(FATAL_ERROR "not installed: ${f}")
     endif()
@@ -139,13 +193,17 @@ endif()
   # the installed CLI finds the installed model by itself
   unset(ENV{BPC_MODEL_DIR})
   unset(ENV{BPC_MODEL})
-  run("${prefix}/bin/bpc" inspect)
-  if(NOT run_out MATCHES "prefix/share/bpc/model")
-    message(FATAL_ERROR "the installed bpc did not use PREFIX/share/bpc/model")
-  endif()
-  run("${prefix}/bin/bpc" generate --help)
-  if(NOT run_out MATCHES "--frames     1 \\.\\. [0-9]+")
-    message(FATAL_ERROR "bpc generate --help shows no model limits")
+  if(HAS_CLI)
+    run("${prefix}/bin/bpc" inspect)
+    if(NOT run_out MATCHES "prefix/share/bpc/model")
+      message(FATAL_ERROR "the installed bpc did not use PREFIX/share/bpc/model")
+    endif()
+    run("${prefix}/bin/bpc" generate --help)
+    if(NOT run_out MATCHES "--frames     1 \\.\\. [0-9]+")
+      message(FATAL_ERROR "bpc generate --help shows no model limits")
+    endif()
+  elseif(EXISTS "${prefix}/bin/bpc")
+    message(FATAL_ERROR "bin/bpc was installed by a build without the CLI")
   endif()
 
   # find_package(bpc CONFIG): the C and the C++ consumer projects
@@ -218,10 +276,42 @@ else()
       -DMODEL=${BPC_DATA_DIR}/test_model "-DGENERATOR=${CMAKE_GENERATOR}" -DCC=${CMAKE_C_COMPILER}
       -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
     set_tests_properties(packaging_install PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1500)
+    if(NOT BPC_PREBUILT_OBJECTS AND NOT WIN32)
+      if(BUILD_SHARED_LIBS)
+        set(_other OFF)
+      else()
+        set(_other ON)
+      endif()
+      add_test(NAME packaging_other_flavour COMMAND ${CMAKE_COMMAND} -DCASE=other -DSHARED=${_other}
+        "-DOBJECTS=$<JOIN:$<TARGET_OBJECTS:bpc_objects>,|>" -DSRC=${PROJECT_SOURCE_DIR}
+        -DWORK=${CMAKE_CURRENT_BINARY_DIR}/packaging_other -DCONFIG=$<CONFIG> -DNATIVE=${BPC_NATIVE}
+        -DLIBDIR=${CMAKE_INSTALL_LIBDIR} -DBINDIR=${CMAKE_INSTALL_BINDIR} -DDATADIR=${CMAKE_INSTALL_DATADIR}
+        -DSOVERSION=${_bpc_soversion} -DMODEL=${BPC_DATA_DIR}/test_model "-DGENERATOR=${CMAKE_GENERATOR}"
+        -DCC=${CMAKE_C_COMPILER} -DCXX=${CMAKE_CXX_COMPILER} -P ${_pk})
+      set_tests_properties(packaging_other_flavour PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1500)
+    endif()
   endif()
-  if(BUILD_SHARED_LIBS)
-    add_test(NAME shared_exports COMMAND ${CMAKE_COMMAND} -DCASE=exports -DLIB=$<TARGET_FILE:bpc>
+  if(BPC_SHARED_TARGET)
+    add_test(NAME shared_exports COMMAND ${CMAKE_COMMAND} -DCASE=exports -DLIB=$<TARGET_FILE:${BPC_SHARED_TARGET}>
       -DSRC=${PROJECT_SOURCE_DIR} -P ${_pk})
+    # the allocator hook, from C89, against the shared library
+    add_executable(bpc_c_alloc_test test_c_alloc.c)
+    target_link_libraries(bpc_c_alloc_test PRIVATE ${BPC_SHARED_TARGET})
+    set_target_properties(bpc_c_alloc_test PROPERTIES C_STANDARD 90 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+    target_compile_options(bpc_c_alloc_test PRIVATE -Wall -Wextra -pedantic -Werror)
+    target_compile_definitions(bpc_c_alloc_test PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
+    add_test(NAME c_api_alloc COMMAND bpc_c_alloc_test)
+    set_tests_properties(c_api_alloc PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+  endif()
+  if(NOT BUILD_SHARED_LIBS)
+    add_executable(bpc_c_alloc_static_test test_c_alloc.c)
+    target_link_libraries(bpc_c_alloc_static_test PRIVATE bpc)
+    set_target_properties(bpc_c_alloc_static_test PROPERTIES C_STANDARD 90 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF
+      LINKER_LANGUAGE CXX)
+    target_compile_options(bpc_c_alloc_static_test PRIVATE -Wall -Wextra -pedantic -Werror)
+    target_compile_definitions(bpc_c_alloc_static_test PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}" BPC_EXPECT_STATIC=1)
+    add_test(NAME c_api_alloc_static COMMAND bpc_c_alloc_static_test)
+    set_tests_properties(c_api_alloc_static PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
   endif()
   # the engine hooks of the C API, from C89
   add_executable(bpc_c_hooks_test test_c_hooks.c)
