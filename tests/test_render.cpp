@@ -251,6 +251,12 @@ TEST(Render, BadInputIsAnError) {
   throws_with([&] { bpc::render::part_joints(s, {"tail"}); }, "unknown body part 'tail'");
   throws_with([] { bpc::render::view_from_string("top"); }, "unknown view 'top'");
   throws_with([] { (void)Canvas(0, 5); }, "canvas: size 0 x 5");
+  Canvas c(10, 10);
+  throws_with([&] { c.line(0, 0, 1e30, 5, {0, 0, 0}, 1); }, "canvas: x 1e+30 is not finite or outside");
+  throws_with([&] { c.disc(std::nan(""), 0, 1, {0, 0, 0}); }, "canvas: x nan");
+  throws_with([&] { c.text(0, 0, "x", {0, 0, 0}, 0); }, "at size 0");
+  c.line(-500, -500, 900, 700, {0, 0, 0}, 3);  // far outside the canvas: clipped
+  EXPECT_EQ(c.pixels().size(), 300u);
   throws_with([] { bpc::render::encode_png(2, 2, std::vector<std::uint8_t>(5)); }, "5 bytes for 2 x 2");
   bpc::phase::PhaseParams a(10, 5, 2), b(10, 4, 2);
   bpc::render::PhasePlotOptions po;
@@ -259,6 +265,9 @@ TEST(Render, BadInputIsAnError) {
   throws_with([&] { bpc::render::phase_plot({{"x", &a}, {"y", &b}}, po); }, "'y' has 4 parts x 2 channels");
   po.parts.pop_back();
   throws_with([&] { bpc::render::phase_plot({{"x", &a}}, po); }, "4 part names for 5 parts");
+  po.parts.push_back("e");
+  a.F(3, 2) = std::nanf("");
+  throws_with([&] { bpc::render::phase_plot({{"x", &a}}, po); }, "series 'x' has a non-finite A, F or S");
 }
 
 TEST(Render, PhasePlotDrawsEveryPartParameterAndChannel) {

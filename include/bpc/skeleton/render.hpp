@@ -153,23 +153,36 @@ class Canvas {
   int width() const { return w_; }
   int height() const { return h_; }
 
+  // Every coordinate, width and radius must be finite and within +-kMaxCoord pixels (bpc::Error otherwise), so
+  // the raster's integer arithmetic cannot overflow; a text has at most 10000 characters of size 1 .. 1000.
+  static constexpr double kMaxCoord = 1e6;
+
   /// A straight line of the given width (pixels), round caps.
   void line(double x0, double y0, double x1, double y1, Rgb c, double width) {
-    ops_.push_back({Op::Polyline, {{x0, y0}, {x1, y1}}, c, width, {}, Anchor::Start, 0});
+    polyline({{x0, y0}, {x1, y1}}, c, width);
   }
-  /// Connected line segments through `pts`.
+  /// Connected line segments through `pts` (fewer than 2 points draw nothing).
   void polyline(std::vector<std::pair<double, double>> pts, Rgb c, double width) {
+    for (const auto& q : pts) check(q.first, "x"), check(q.second, "y");
+    check(width, "line width");
     if (pts.size() >= 2) ops_.push_back({Op::Polyline, std::move(pts), c, width, {}, Anchor::Start, 0});
   }
   /// A filled disc.
-  void disc(double x, double y, double r, Rgb c) { ops_.push_back({Op::Disc, {{x, y}}, c, r, {}, Anchor::Start, 0}); }
+  void disc(double x, double y, double r, Rgb c) {
+    check(x, "x"), check(y, "y"), check(r, "radius");
+    ops_.push_back({Op::Disc, {{x, y}}, c, r, {}, Anchor::Start, 0});
+  }
   /// A rectangle outline (width > 0) or a filled rectangle (width <= 0).
   void rect(double x, double y, double w, double h, Rgb c, double width) {
+    check(x, "x"), check(y, "y"), check(x + w, "x + width"), check(y + h, "y + height"), check(width, "line width");
     ops_.push_back({Op::Rect, {{x, y}, {x + w, y + h}}, c, width, {}, Anchor::Start, 0});
   }
   /// Text with its baseline at y; `size` = cap height in pixels (the raster font scales by whole pixels).
   void text(double x, double y, const std::string& s, Rgb c, int size = 7, Anchor a = Anchor::Start) {
-    ops_.push_back({Op::Text, {{x, y}}, c, 0, s, a, std::max(1, size)});
+    check(x, "x"), check(y, "y");
+    BPC_CHECK(size >= 1 && size <= 1000 && s.size() <= 10000, "canvas: text of ", s.size(), " characters at size ",
+              size, " (at most 10000 characters, size 1 .. 1000)");
+    ops_.push_back({Op::Text, {{x, y}}, c, 0, s, a, size});
   }
 
   /// The SVG 1.1 document.
@@ -309,6 +322,10 @@ class Canvas {
     Anchor anchor;
     int size;
   };
+  static void check(double v, const char* what) {
+    BPC_CHECK(std::isfinite(v) && std::abs(v) <= kMaxCoord, "canvas: ", what, " ", v, " is not finite or outside +-",
+              kMaxCoord, " pixels");
+  }
   static std::string hex(Rgb c) {
     char b[8];
     std::snprintf(b, sizeof b, "#%02x%02x%02x", c.r, c.g, c.b);
@@ -481,6 +498,8 @@ inline Canvas phase_plot(const std::vector<PhaseSeries>& series, const PhasePlot
   for (const auto& s : series) {
     BPC_CHECK(s.params, "phase plot: series '", s.label, "' has no parameters");
     s.params->validate();
+    BPC_CHECK(s.params->A.allFinite() && s.params->F.allFinite() && s.params->S.allFinite(), "phase plot: series '",
+              s.label, "' has a non-finite A, F or S");
     BPC_CHECK(s.params->n_parts == p0.n_parts && s.params->n_channels == p0.n_channels, "phase plot: series '", s.label,
               "' has ", s.params->n_parts, " parts x ", s.params->n_channels, " channels, '", series[0].label, "' ",
               p0.n_parts, " x ", p0.n_channels);
