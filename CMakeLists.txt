@@ -85,7 +85,15 @@ if(BPC_PREBUILT_OBJECTS)
   endif()
   add_library(bpc_objects OBJECT IMPORTED)
   set_property(TARGET bpc_objects PROPERTY IMPORTED_OBJECTS ${BPC_PREBUILT_OBJECTS})
+  # An empty C++ source of the library itself: without one, CMake does not know that libbpc is C++ and the
+  # exported static bpc::bpc lacks IMPORTED_LINK_INTERFACE_LANGUAGES CXX (a C consumer then links without the
+  # C++ runtime).
+  set(BPC_PREBUILT_SOURCE ${PROJECT_BINARY_DIR}/bpc_prebuilt.cpp)
+  if(NOT EXISTS ${BPC_PREBUILT_SOURCE})
+    file(WRITE ${BPC_PREBUILT_SOURCE} "// libbpc from BPC_PREBUILT_OBJECTS (CMakeLists.txt): no code of its own\n")
+  endif()
 else()
+  set(BPC_PREBUILT_SOURCE "")
   add_library(bpc_objects OBJECT ${BPC_SOURCES})
   set_target_properties(bpc_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
     C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
@@ -126,9 +134,9 @@ set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/pipeline.cpp APPEND PROPERTY COMPI
   BPC_MODEL_REL_FROM_LIB="${_bpc_rel_lib}" BPC_MODEL_REL_FROM_BIN="${_bpc_rel_bin}")
 
 if(BUILD_SHARED_LIBS)
-  add_library(bpc ${BPC_SHARED_OBJECTS})
+  add_library(bpc ${BPC_SHARED_OBJECTS} ${BPC_PREBUILT_SOURCE})
 else()
-  add_library(bpc $<TARGET_OBJECTS:bpc_objects>)
+  add_library(bpc $<TARGET_OBJECTS:bpc_objects> ${BPC_PREBUILT_SOURCE})
 endif()
 target_include_directories(bpc PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
