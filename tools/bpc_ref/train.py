@@ -710,13 +710,30 @@ def stage_control(args, cfg, backbone_kind):
     opt = torch.optim.AdamW([{"params": trunk, "lr": tc["lr"]},
                              {"params": fresh, "lr": tc["lr"] * tc.get("phase_lr_mult", 1.0)}], weight_decay=1e-4)
     name = "control-" + backbone_kind
+    if getattr(args, "init", None) and not os.path.exists(os.path.join(args.run, name + ".pt")):
+        # fine-tune from an earlier ControlNet (e.g. the shipped one) instead of the backbone copy
+        cn.load_state_dict(torch.load(args.init)["modules"]["controlnet"])
+        print("[%s] initialised from %s" % (name, args.init), flush=True)
     st = Stage(args, name, {"controlnet": cn}, opt, tc["steps"], warmup=tc["warmup"])
+    # Paired edit loss: an amplitude-edited target (scale outside [1/1.16, 1.16]) and its source clip,
+    # generated from the same noise, time and text; the difference of the two predictions must match the
+    # difference of the two latents. An A edit moves the latent by ~1.4 % of its variance, so the plain
+    # diffusion loss gains almost nothing from following it (the earlier ControlNet's response to A was
+    # uncorrelated with the true latent change: cosine 0.00); this term measures only the phase path's effect.
+    # (F edits already respond through the diffusion loss: they move the latent ~10x more.)
+    pairs = [(len(data) + k, s) for k, (s, e) in enumerate(zip(aug["src"], aug["edits"]))
+             if e[1] == "A" and abs(math.log(e[2])) >= tc.get("pair_min_log_scale", 0.15)] if n_aug else []
+    pairs = [(e, o) for e, o in pairs if torch.equal(tmask_all[e], tmask_all[o])]
+    n_pair = min(tc.get("pair_batch", 0), len(pairs))
+    probe = None
+    if getattr(args, "probe_every", 0):
+        from .control_probe import RunGenerator, run_probe
+        probe = (RunGenerator(args.run, args.config, backbone_kind), MotionData(args.cache, "test"))
     sched = DDPMSchedule()
     abar = sched.alphas_cumprod.float()
     rng = random.Random(11 + st.step)
     torch.manual_seed(11 + st.step)
     cn.train()
-    stride = cc["phase_frame_stride"]
     k_ch = cfg["phase"]["channels"]
     w_default = cfg["sampling"]["lcm_guidance"]
     while not st.done() and not st.out_of_time():
@@ -751,29 +768,104 @@ def stage_control(args, cfg, backbone_kind):
             v = backbone(zt, 1000 * t, emb, residuals=res, tmask=tmask)
             l_dm = masked_mse(v, noise - z0, tmask)
             z_hat = zt - t[:, None, None] * v
-        # Phase consistency through the frozen decoder and extractor, on a sub-batch, every stride-th frame.
-        sb = min(cc["phase_batch"], b)
-        sub_len = lens[:sb]
-        tm = int(sub_len.max())
-        mask = torch.arange(tm)[None] < sub_len[:, None]
-        x_hat = lat.decode(z_hat[:sb, : lat.vae.tokens_for(tm)], tm, mask)
-        p_hat = manifold(ext.extract(x_hat, frame_stride=stride), with_b)  # [sb, T', D]
-        p_ref = phase[:sb, :tm][:, ::stride]
-        fmask = mask[:, ::stride].to(p_hat.dtype)[..., None]
-        part_keep = (torch.rand(sb, len(PARTS)) < 0.5)
-        part_keep[torch.arange(sb), torch.randint(0, len(PARTS), (sb,))] = True
-        dmask = part_keep.repeat_interleave(2 * k_ch, dim=1).to(p_hat.dtype)
-        if with_b:
-            dmask = torch.cat([dmask, part_keep.repeat_interleave(k_ch, dim=1).to(p_hat.dtype)], dim=1)
-        m = fmask * dmask[:, None, :] * torch.tensor([float(phase_ok[i]) for i in idx[:sb]])[:, None, None]
-        l_phase = (m * (p_hat - p_ref).abs()).sum() / m.sum().clamp(min=1.0)
-        loss = l_dm + cc["lambda_phase"] * l_phase
+        # Phase consistency through the frozen decoder and extractor (eq. 11), on a sub-batch.
+        l_phase, l_amp = phase_consistency(lat, ext, z_hat, phase, lens, [phase_ok[i] for i in idx], cc, k_ch, with_b)
+        loss = l_dm + cc["lambda_phase"] * l_phase + cc.get("lambda_amp", 0.0) * l_amp
+        l_pair = torch.zeros(())
+        if n_pair:
+            l_pair = paired_edit_loss(cn, backbone, backbone_kind, lat, mu, tmask_all, refs, embs, src,
+                                      [pairs[rng.randrange(len(pairs))] for _ in range(n_pair)], sched, w_default,
+                                      tc.get("text_dropout", 0.1), rng)
+            loss = loss + tc.get("lambda_pair", 1.0) * l_pair
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(cn.parameters(), 1.0)
         opt.step()
-        st.tick({"loss": loss.item(), "dm": l_dm.item(), "phase": l_phase.item()}, every=25)
+        st.tick({"loss": loss.item(), "dm": l_dm.item(), "phase": l_phase.item(), "amp": l_amp.item(),
+                 "pair": l_pair.item()}, every=25)
+        if probe and st.step % args.probe_every == 0:
+            cn.eval()
+            probe[0].cn = cn
+            res = run_probe(probe[0], probe[1], n_clips=6, log=None)
+            with open(os.path.join(args.run, name + ".probe.jsonl"), "a") as f:
+                f.write(json.dumps({"step": st.step, **res}) + "\n")
+            print("[%s] probe %s" % (name, {k: round(v["amp"] if ".A" in k else v["freq"], 2)
+                                            for k, v in res["commands"].items()}), flush=True)
+            cn.train()
     st.save(final=st.done())
+
+
+def phase_consistency(lat, ext, z_hat, phase, lens, phase_ok, cc, k_ch, with_b):
+    """(L_phase, L_amp) on the first cc["phase_batch"] items, every cc["phase_frame_stride"]-th frame: decode
+    z_hat with the frozen VAE, extract its phase with the frozen extractor, and compare with the commanded
+    manifold on a random half of the parts (at least one per item); items with phase_ok False (F edits) are
+    left out. L_phase = L1 on the manifold (A cos, A sin); L_amp = L1 on A alone (the manifold L1 says little
+    about A while the generated timing is still off). Both zero when neither weight is set."""
+    sb = min(cc["phase_batch"], z_hat.shape[0])
+    if sb == 0 or (cc["lambda_phase"] <= 0 and cc.get("lambda_amp", 0.0) <= 0):
+        return torch.zeros(()), torch.zeros(())
+    stride = cc["phase_frame_stride"]
+    sub_len = lens[:sb]
+    tm = int(sub_len.max())
+    mask = torch.arange(tm)[None] < sub_len[:, None]
+    x_hat = lat.decode(z_hat[:sb, : lat.vae.tokens_for(tm)], tm, mask)
+    p_par = ext.extract(x_hat, frame_stride=stride)
+    p_hat = manifold(p_par, with_b)  # [sb, T', D]
+    p_ref = phase[:sb, :tm][:, ::stride]
+    fmask = mask[:, ::stride].to(p_hat.dtype)[..., None]
+    part_keep = (torch.rand(sb, len(PARTS)) < 0.5)
+    part_keep[torch.arange(sb), torch.randint(0, len(PARTS), (sb,))] = True
+    dmask = part_keep.repeat_interleave(2 * k_ch, dim=1).to(p_hat.dtype)
+    if with_b:
+        dmask = torch.cat([dmask, part_keep.repeat_interleave(k_ch, dim=1).to(p_hat.dtype)], dim=1)
+    m = fmask * dmask[:, None, :] * torch.tensor([float(ok) for ok in phase_ok[:sb]])[:, None, None]
+    l_phase = (m * (p_hat - p_ref).abs()).sum() / m.sum().clamp(min=1.0)
+    n_m = len(PARTS) * k_ch * 2
+    a_ref = p_ref[..., :n_m].reshape(*p_ref.shape[:2], len(PARTS), k_ch, 2).norm(dim=-1)
+    am = m[..., :n_m].reshape(*m.shape[:2], len(PARTS), k_ch, 2)[..., 0]
+    l_amp = (am * (p_par["A"] - a_ref).abs()).sum() / am.sum().clamp(min=1.0)
+    return l_phase, l_amp
+
+
+def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pairs, sched, w_default, p_drop, rng):
+    """Mean over a batch of (edited, original) pool indices (posterior means, shared noise / time / caption) of
+    |(pred_e - pred_o) - (z_e - z_o)|^2 / |z_e - z_o|^2, per pair: 1 when the prediction ignores the edit.
+    Per pair (each edit counts alike), the denominator floored at a quarter of the batch mean so that a
+    small edit does not dominate."""
+    idx = [e for e, _ in pairs] + [o for _, o in pairs]
+    p = len(pairs)
+    tmask = tmask_all[idx]
+    n = int(tmask.sum(1).max())
+    tmask = tmask[:, :n]
+    z0 = (mu[idx][:, :n] - lat.mean[:n]) / lat.std[:n] * tmask[..., None].to(mu.dtype)
+    emb = drop_text(pick_embeddings(embs, [src[o] for _, o in pairs], rng), p_drop).repeat(2, 1)
+    lens = torch.tensor([refs[i].shape[0] for i in idx])
+    phase = torch.zeros(2 * p, int(lens.max()), refs[0].shape[1])
+    for j, i in enumerate(idx):
+        phase[j, : lens[j]] = refs[i]
+    control = cn.control_embedding(phase, lens)
+    noise = torch.randn_like(z0[:p]).repeat(2, 1, 1)
+    if kind == "lcm":
+        t = (torch.randint(1, 11, (p,)) * 100 - 1).repeat(2)
+        zt = sched.add_noise(z0, noise, t)
+        w = torch.full((2 * p,), w_default)
+        eps = backbone(zt, t.float(), emb, guidance=w, residuals=cn(zt, t.float(), emb, control, guidance=w,
+                                                                      tmask=tmask), tmask=tmask)
+        a = sched.alphas_cumprod.float()[t][:, None, None]
+        cs, co = zip(*[lcm_boundary(int(x)) for x in t])
+        pred = torch.tensor(co)[:, None, None] * (zt - (1 - a).sqrt() * eps) / a.sqrt() + \
+            torch.tensor(cs)[:, None, None] * zt
+        target = z0
+    else:
+        t = torch.rand(p).repeat(2)
+        zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
+        pred = backbone(zt, 1000 * t, emb, residuals=cn(zt, 1000 * t, emb, control, tmask=tmask), tmask=tmask)
+        target = noise - z0
+    m = tmask[:p, :, None].to(pred.dtype)
+    d_pred, d_true = pred[:p] - pred[p:], target[:p] - target[p:]
+    err = (m * (d_pred - d_true) ** 2).sum((1, 2))
+    size = (m * d_true ** 2).sum((1, 2))
+    return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
 
 
 STAGES = {"augment": augmented_raw, "vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
@@ -789,6 +881,10 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--max-minutes", type=float, default=None)
     ap.add_argument("--steps", type=int, default=None, help="override the config's step count")
+    ap.add_argument("--init", default=None, help="control stages: start from this ControlNet checkpoint "
+                    "(fine-tuning) when the run has none of its own")
+    ap.add_argument("--probe-every", type=int, default=0, help="control stages: run bpc_ref.control_probe "
+                    "every N steps (log RUN/control-*.probe.jsonl)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     if not os.path.isdir(args.cache):
