@@ -371,6 +371,18 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       seg.text = text_from_c(c.timeline[i].text, "bpc_generate");
       p.timeline.push_back(std::move(seg));
     }
+    if (!c.prefix_features && c.prefix_frames != 0)
+      return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: prefix_frames is " + std::to_string(c.prefix_frames) +
+                                                     " but prefix_features is NULL");
+    if (c.prefix_features) {
+      if (c.prefix_frames < 1 || c.prefix_frames > bpc::kMaxLongFrames)
+        return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: prefix_frames is " + std::to_string(c.prefix_frames) +
+                                                       " (1 .. " + std::to_string(bpc::kMaxLongFrames) + ")");
+      p.prefix.resize(c.prefix_frames, m.n_features());
+      std::memcpy(p.prefix.data(), c.prefix_features, sizeof(float) * static_cast<size_t>(p.prefix.size()));
+    } else {
+      p.prefix.resize(0, 0);
+    }
     p.overlap_frames = c.overlap_frames;
     p.transition_frames = c.transition_frames;
     p.inpaint = true;
@@ -401,7 +413,7 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
       p.embedding.resize(0, 0);
       p.text = text_from_c(c.text, "bpc_generate");
     }
-    if (c.initial_noise && (c.timeline || c.n_frames > m.max_frames()))
+    if (c.initial_noise && (c.timeline || c.prefix_features || c.n_frames > m.max_frames()))
       return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: initial_noise is for single-window generations (n_frames <= " +
                                                      std::to_string(m.max_frames()) + ", no timeline)");
     if (c.initial_noise) {

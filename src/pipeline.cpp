@@ -673,7 +673,9 @@ void Model::write_json(const std::string& path, const Motion& m, int indent) con
   write_file_atomic(path, to_json(m, indent), "JSON output");
 }
 
-bool Model::windowed(const GenerateParams& p) const { return !p.timeline.empty() || p.n_frames > max_frames(); }
+bool Model::windowed(const GenerateParams& p) const {
+  return !p.timeline.empty() || p.prefix.size() != 0 || p.n_frames > max_frames();
+}
 
 namespace {
 int round_to(int x, int q) { return (x + q / 2) / q * q; }
@@ -682,6 +684,8 @@ int round_to(int x, int q) { return (x + q / 2) / q * q; }
 std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateParams& p) {
   const int G = model.frames_per_token(), mf = model.max_frames(), n = p.n_frames;
   if (G <= 0) {
+    BPC_CHECK(p.prefix.size() == 0, "a prefix needs a model with a time-invariant latent (vae frames_per_token > 0); "
+              "model '", model.dir(), "' has none");
     BPC_CHECK(p.timeline.empty(), "a timeline needs a model with a time-invariant latent (vae frames_per_token > 0); "
               "model '", model.dir(), "' has none");
     fail("n_frames ", n, " is outside [1, ", mf, "] (the model's max_frames; longer motions need a model with a "
@@ -707,6 +711,16 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
   BPC_CHECK(TR <= W / 2, "transition_frames ", p.transition_frames, " is more than half a window (", W / 2, " frames)");
   BPC_CHECK(p.initial_noise.size() == 0, "initial_noise is for single-window generations (n_frames <= ", mf,
             ", no timeline); a windowed generation draws each window's noise from the seed");
+  // A prefix: the motion before the first generated window.
+  const int P = static_cast<int>(p.prefix.rows()), Pt = P / G * G;
+  if (p.prefix.size() != 0) {
+    BPC_CHECK(p.prefix.cols() == model.n_features(), "prefix has ", p.prefix.cols(), " feature columns, the model has ",
+              model.n_features());
+    BPC_CHECK(P >= G, "prefix has ", P, " frames; at least one latent token (", G, " frames) is needed");
+    BPC_CHECK(P < n, "prefix has ", P, " frames; n_frames ", n, " (which counts them) must be larger");
+    BPC_CHECK(p.prefix.allFinite(), "prefix contains NaN or infinity");
+    BPC_CHECK(p.timeline.empty(), "a prefix continues one text: a timeline with a prefix is not supported");
+  }
   // Segment starts, rounded to tokens.
   std::vector<int> a;
   if (p.timeline.empty()) {
@@ -753,7 +767,7 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
   std::vector<WindowPlan> plan;
   const int h = TR / 2;
   for (size_t i = 0; i < a.size(); ++i) {
-    const int r0 = i == 0 ? 0 : a[i] - h, r1 = i + 1 == a.size() ? n : a[i + 1] + h;
+    const int r0 = i > 0 ? a[i] - h : P > 0 ? Pt - std::min(O, Pt) : 0, r1 = i + 1 == a.size() ? n : a[i + 1] + h;
     int s = r0;
     for (bool first = true;; first = false) {
       WindowPlan w;
@@ -762,6 +776,9 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
       w.segment = static_cast<int>(i);
       if (!first) {
         w.overlap = w.inpainted = O;
+      } else if (i == 0 && P > 0) {  // continues the prefix: every frame of it the window covers is cross-faded
+        w.overlap = P - s;
+        w.inpainted = Pt - s;
       } else if (i > 0) {
         w.overlap = TR;
         w.inpainted = h / G * G;  // the previous text's half of the transition
@@ -1003,9 +1020,17 @@ void generate_windowed_into_next(ContextImpl& c, const GenerateParams& p) {
   const model::PhaseControlNet* cn = p.control.size() != 0 ? m.cn[k].get() : nullptr;
   const int steps = model.steps_for(p);
   const int total = steps * static_cast<int>(plan.size());
-  Mat zg = Mat::Zero(n_tok, ld);  // the normalised latent of the whole motion, token g = frames [g G, g G + G)
+  Mat zg = Mat::Zero(n_tok, ld);  // the (un-normalised) latent of the whole motion, token g = frames [g G, g G + G)
   Motion& out = c.next;
   out.features_norm.resize(n, D);
+  if (p.prefix.size() != 0) {  // the prefix's features, and the latent of its last whole tokens (up to a window)
+    const int P = static_cast<int>(p.prefix.rows()), Pt = P / G * G;
+    out.features_norm.topRows(P) = model.normalise(p.prefix);
+    const int e0 = std::max(0, Pt - model.max_frames() / G * G);
+    Mat mu, logvar;
+    m.vae.encode(out.features_norm.middleRows(e0, Pt - e0), mu, logvar, c.vae);
+    zg.middleRows(e0 / G, mu.rows()) = mu;
+  }
   out.windows = plan;
   out.seam_mismatch.clear();
   Mat f, zd, ctrl;
@@ -1018,8 +1043,9 @@ void generate_windowed_into_next(ContextImpl& c, const GenerateParams& p) {
     c.z.resize(nt, ld);
     rng.normal(c.z.data(), static_cast<size_t>(nt) * static_cast<size_t>(ld));
     inp.n = p.inpaint ? win.inpainted / G : 0;
-    if (inp.n > 0) {
-      inp.known = zg.middleRows(g0, inp.n);
+    if (inp.n > 0) {  // the known tokens, normalised with the window's rows of the latent statistics
+      inp.known = (zg.middleRows(g0, inp.n) - m.vae.latent_mean().topRows(inp.n)).cwiseQuotient(
+          m.vae.latent_std().topRows(inp.n));
       inp.eps = c.z.topRows(inp.n);
     }
     if (cn) {
@@ -1027,9 +1053,9 @@ void generate_windowed_into_next(ContextImpl& c, const GenerateParams& p) {
       cn->control_embedding(ctrl, c.control, c.cn);
     }
     run_sampler(c, p, embs[static_cast<size_t>(win.segment)], cn, rng, &inp, step, total);
-    zg.middleRows(g0, nt) = c.z;
     zd = c.z;
     m.vae.denormalise_latent_(zd);
+    zg.middleRows(g0, nt) = zd;
     m.vae.decode(zd, win.frames, f, c.vae);
     if (win.overlap > 0) {
       const double d2 = (f.topRows(win.overlap) - out.features_norm.middleRows(win.start, win.overlap))

@@ -1,7 +1,7 @@
 # tests/test_authoring.cmake - issue 14 (authoring beyond one clip), include()d from tests/CMakeLists.txt:
 #   c_authoring        test_c_authoring.c (C99): word map, refused texts, 2,000 frames, a timeline, bad input
 #   cli_authoring_*    the bpc program on the shipped model: "jogging" -> jogs, "qwerty" refused, --frames 2000,
-#                      --timeline and its errors
+#                      --timeline, --prefix and their errors
 #   long_motion_seams  a 2,000-frame walk; tools/bpc_ref/seams.py fails when the seams' velocity change exceeds
 #                      1.5 x the motion's own (needs the Python reference stack)
 set(_sm ${BPC_DATA_DIR}/model)
@@ -48,6 +48,19 @@ bpc_cli_test(authoring_timeline_unknown 1 "text 'qwerty': no word is known"
   "${_g}|--timeline|0:walks%SEMI% 5s:qwerty|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_text_and_timeline 2 "give --text or --timeline, not both"
   "${_g}|--text|walks|--timeline|0:walks|--out|${_ao}/x.bvh")
+
+# continuation: the 120-frame motion written by authoring_word_map, continued to 300 frames
+bpc_cli_test(authoring_prefix 0 "generated 300 frames \\(lcm, 1 step, seed 3, 2 windows, seam mismatch"
+  "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--frames|300|--seed|3|--out|${_ao}/continued.bvh"
+  -DUNCHANGED=${_ao}/jogging.bvh)
+bpc_cli_test(authoring_prefix_too_long 1 "prefix has 120 frames. n_frames 100 \\(which counts them\\) must be larger"
+  "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--frames|100|--out|${_ao}/x.bvh")
+bpc_cli_test(authoring_prefix_missing 1 "prefix BVH '/nonexistent.bvh' not found"
+  "${_g}|--text|a person runs|--prefix|/nonexistent.bvh|--out|${_ao}/x.bvh")
+bpc_cli_test(authoring_prefix_is_out 1 "refusing to overwrite the input '.*jogging.bvh'"
+  "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--out|${_ao}/jogging.bvh")
+set_tests_properties(cli_authoring_prefix cli_authoring_prefix_too_long cli_authoring_prefix_is_out PROPERTIES
+  DEPENDS cli_authoring_word_map)
 
 if(BPC_PYTHON_OK)
   add_test(NAME long_motion_seams COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_SOURCE_DIR}/tools

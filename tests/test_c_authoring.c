@@ -1,6 +1,6 @@
 /* tests/test_c_authoring.c - issue 14 from C (C99): the word map (bpc_text_read, bpc_text_mappings, a text
- * without known words refused), long motions (2,000 frames) and text timelines (bpc_timeline_segment) with
- * the shipped model data/model, and their bad input. */
+ * without known words refused), long motions (2,000 frames), text timelines (bpc_timeline_segment) and the
+ * continuation of a motion (prefix_features) with the shipped model data/model, and their bad input. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -115,6 +115,30 @@ int main(void) {
   p.text = "a person walks";
   CHECK(bpc_generate(ctx, &p) == BPC_ERR_INVALID_ARGUMENT && contains(bpc_last_error(), "n_timeline is 3 but timeline is NULL"));
   CHECK(bpc_motion_frames(ctx) == 260); /* every failed call kept the timeline's motion */
+
+  /* continuation: the timeline's motion as a BVH, continued to 400 frames */
+  {
+    int t = 0;
+    float* pre;
+    CHECK(bpc_load_bvh_features(model, "c_authoring_timeline.bvh", NULL, 0, &t) == BPC_OK);
+    CHECK(t == 260);
+    pre = (float*)malloc(sizeof(float) * (size_t)t * (size_t)info.n_features);
+    CHECK(pre && bpc_load_bvh_features(model, "c_authoring_timeline.bvh", pre, (size_t)t * (size_t)info.n_features, &t) == BPC_OK);
+    p = bpc_generate_default_params();
+    p.text = "a person walks forward";
+    p.prefix_features = pre;
+    p.prefix_frames = t;
+    p.n_frames = 400;
+    CHECK(bpc_generate(ctx, &p) == BPC_OK);
+    CHECK(bpc_motion_frames(ctx) == 400);
+    p.n_frames = 200;
+    CHECK(bpc_generate(ctx, &p) == BPC_ERR_INVALID_ARGUMENT && contains(bpc_last_error(), "must be larger"));
+    p.prefix_features = NULL;
+    CHECK(bpc_generate(ctx, &p) == BPC_ERR_INVALID_ARGUMENT &&
+          contains(bpc_last_error(), "prefix_frames is 260 but prefix_features is NULL"));
+    CHECK(bpc_motion_frames(ctx) == 400);
+    free(pre);
+  }
 
   bpc_context_free(ctx);
   bpc_model_free(model);

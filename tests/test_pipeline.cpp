@@ -555,6 +555,51 @@ TEST(Pipeline, LongMotionWithControlAndCancel) {
   EXPECT_EQ((ctx.last().features - m.features).cwiseAbs().maxCoeff(), 0.0f);  // the previous motion stays
 }
 
+// Continuing a given motion: the result starts with the prefix, the first window inpaints its last tokens.
+TEST(Pipeline, PrefixContinuesAMotion) {
+  const Model& model = fpt_model();
+  Context ctx(model);
+  const Mat prefix = ctx.generate_features(params(SamplerKind::LCM, 2, 70, 11)).features;  // 70 frames: 4 whole tokens
+  GenerateParams p = params(SamplerKind::LCM, 2, 150, 5);
+  p.text = "a person runs forward";
+  p.prefix = prefix;
+  ASSERT_TRUE(model.windowed(p));
+  const std::vector<WindowPlan> plan = model.plan_windows(p);
+  EXPECT_EQ(plan[0].start, 64 - 32);   // the last overlap (2 tokens) of the prefix's whole tokens
+  EXPECT_EQ(plan[0].overlap, 70 - 32);  // every prefix frame the window covers is cross-faded
+  EXPECT_EQ(plan[0].inpainted, 32);
+  EXPECT_EQ(plan.back().start + plan.back().frames, 150);
+  const Motion m = ctx.generate(p);
+  ASSERT_EQ(m.n_frames(), 150);
+  EXPECT_TRUE(m.positions.allFinite());
+  const Mat pn = model.normalise(prefix);
+  EXPECT_EQ((m.features_norm.topRows(32) - pn.topRows(32)).cwiseAbs().maxCoeff(), 0.0f);  // the prefix, as given
+  ASSERT_EQ(m.seam_mismatch.size(), plan.size());  // the first window is compared with the prefix too
+  p.inpaint = false;
+  const Motion free = ctx.generate_features(p);
+  EXPECT_LT(m.seam_mismatch[0], free.seam_mismatch[0]);  // inpainting: the continuation agrees with the prefix
+  p.inpaint = true;
+  auto bad = [&](const Mat& pre, int frames, const std::string& msg) {
+    GenerateParams b = p;
+    b.prefix = pre;
+    b.n_frames = frames;
+    expect_error([&] { model.validate(b); }, msg);
+  };
+  bad(prefix.topRows(10), 150, "prefix has 10 frames; at least one latent token (16 frames) is needed");
+  bad(prefix, 70, "prefix has 70 frames; n_frames 70 (which counts them) must be larger");
+  bad(prefix.leftCols(10), 150, "prefix has 10 feature columns");
+  Mat nan = prefix;
+  nan(3, 3) = std::numeric_limits<float>::quiet_NaN();
+  bad(nan, 150, "prefix contains NaN or infinity");
+  GenerateParams t = p;
+  t.text.clear();
+  t.timeline = {{0, "walks", {}}, {100, "runs", {}}};
+  expect_error([&] { model.validate(t); }, "a timeline with a prefix is not supported");
+  GenerateParams q = params(SamplerKind::LCM, 1, 40);
+  q.prefix = Mat::Zero(20, model.n_features());
+  expect_error([&] { test_model().validate(q); }, "a prefix needs a model with a time-invariant latent");
+}
+
 TEST(Pipeline, TimelinePlanAndErrors) {
   const Model& model = fpt_model();
   GenerateParams p = params(SamplerKind::LCM, 1, 200);

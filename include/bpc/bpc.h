@@ -207,6 +207,12 @@ typedef struct bpc_generate_params {
                             tokens; rounded to whole tokens, at most half a window); each window's shared tokens
                             are inpainted from the previous one and the features cross-faded over them */
   int transition_frames; /* a timeline's transition length (0 = default, 4 tokens; an even number of tokens) */
+  /* A motion to continue (NULL = none): unnormalised features [prefix_frames, n_features] (e.g. from
+   * bpc_load_bvh_features), at least frames_per_token frames and fewer than n_frames, which counts them. The
+   * result starts with this motion (its last overlap frames cross-faded into the continuation) and goes on
+   * with `text`; its last latent tokens condition the first generated window. Not with a timeline. */
+  const float* prefix_features;
+  int prefix_frames;
 } bpc_generate_params;
 
 /* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control, no

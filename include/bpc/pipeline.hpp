@@ -134,6 +134,12 @@ struct GenerateParams {
   /// tokens, at least 2): centred on each segment start; its first half is inpainted from the previous text's
   /// latent, over all of it the features fade from the previous text's motion to the next one's.
   int transition_frames = 0;
+  /// A motion to continue: unnormalised features [P, D] (e.g. Model::load_bvh_features), at least one latent
+  /// token (frames_per_token frames) and fewer than n_frames, which counts them: the result's first P frames
+  /// are this motion (its last overlap frames cross-faded into the continuation), then `text` goes on. Its
+  /// last whole tokens are encoded with the VAE and inpainted into the first generated window. Windowed
+  /// (needs a time-invariant latent); one text (no timeline). Empty = none.
+  Mat prefix;
   /// Windowed generation: condition each window on the previous one's latent (true), or generate the windows
   /// independently and only cross-fade them (false: the baseline of docs/long_motion.md).
   bool inpaint = true;
@@ -268,7 +274,7 @@ class Model {
   void write_gltf(const std::string& path, const Motion& m) const;
   void write_json(const std::string& path, const Motion& m, int indent = -1) const;
 
-  /// True when `p` is generated window by window: n_frames > max_frames or a timeline.
+  /// True when `p` is generated window by window: n_frames > max_frames, a timeline or a prefix.
   bool windowed(const GenerateParams& p) const;
   /// The windows a windowed generation of `p` makes, in order (validate(p) first; throws as it does).
   std::vector<WindowPlan> plan_windows(const GenerateParams& p) const;

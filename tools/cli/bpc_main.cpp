@@ -97,6 +97,8 @@ const char* kGenerateUsage =
     "  --transition T     length of a timeline's transitions, centred on each start (default 32 frames; an\n"
     "                     even number of tokens; each segment must be at least this long)\n"
     "  --no-inpaint       windowed generation: windows independent, only cross-faded (a baseline)\n"
+    "  --prefix REF.bvh   continue this motion (Bandai skeleton, centimetres): the result starts with it and goes\n"
+    "                     on with --text; --frames counts the prefix (default: its length + 120)\n"
     "  --seed N           noise seed, 0 .. 2^64-1 (default 0)\n"
     "  --sampler S        lcm | ddim | flow (default lcm)\n"
     "  --steps N          sampler steps (default: the model's, per sampler); lcm: a count of the model's LCM\n"
@@ -184,7 +186,7 @@ struct Args {
 bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
-                                               "--units", "--preview", "--timeline", "--overlap", "--transition"};
+                                               "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix"};
   static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
                                                "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
@@ -437,10 +439,14 @@ int cmd_generate(const Args& a) {
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
   if (control) require_file(*control, "control BVH");
+  const std::string* prefix = get("--prefix");
+  if (prefix) require_file(*prefix, "prefix BVH");
+  if (prefix && !timeline.empty()) usage_error("--prefix continues one --text; a --timeline with a prefix is not supported");
   // Every output is checked against every input before the model is loaded and anything is written.
   const std::string mdir = model_dir(a);
   std::vector<std::string> inputs = bpc_cli::model_files(mdir);
   if (control) inputs.push_back(*control);
+  if (prefix) inputs.push_back(*prefix);
   if (out) bpc_cli::check_output(*out, inputs, "--out");
   if (json) bpc_cli::check_output(*json, inputs, "--json");
   if (preview) bpc_cli::check_output(*preview, inputs, "--preview");
@@ -461,6 +467,7 @@ int cmd_generate(const Args& a) {
     for (auto& seg : p.timeline) seg.text.clear();  // the embedding is what generates
   }
   if (overlap) p.overlap_frames = overlap->frames(model.fps());
+  if (prefix) p.prefix = model.load_bvh_features(*prefix);
   if (transition) p.transition_frames = transition->frames(model.fps());
   if (control) {
     const bpc::Mat ref = model.load_bvh_features(*control);
@@ -478,8 +485,10 @@ int cmd_generate(const Args& a) {
     p.control = model.apply_edits(ph, edits);
     if (preview) ghost = bpc::render::poses_of(bpc::skel::read_bvh_motion(*control, model.skeleton()));
   } else {
-    p.n_frames = frames.value_or(timeline.empty() ? 120 : p.timeline.back().start_frame +
-                                                               static_cast<int>(std::lround(5 * model.fps())));
+    p.n_frames = frames.value_or(!timeline.empty() ? p.timeline.back().start_frame +
+                                                                 static_cast<int>(std::lround(5 * model.fps()))
+                                 : prefix ? static_cast<int>(p.prefix.rows()) + 120
+                                          : 120);
     if (!edits.empty()) {
       // the unedited motion: its phase is what the edits change (with kinematics for the preview's ghost)
       if (preview)
