@@ -30,6 +30,7 @@ struct Allocator {
   bpc_alloc_fn alloc;  // NULL: the C library's malloc / free
   bpc_free_fn free;
   void* user;
+  const Allocator* next;  // every installed allocator, newest first (g_installed)
 };
 
 struct alignas(16) Header {
@@ -38,8 +39,11 @@ struct alignas(16) Header {
 };
 static_assert(sizeof(Header) == 16, "the header keeps malloc's 16-byte alignment");
 
-constexpr Allocator kSystem{nullptr, nullptr, nullptr};
+constexpr Allocator kSystem{nullptr, nullptr, nullptr, nullptr};
 std::atomic<const Allocator*> g_current{&kSystem};
+// The records of every allocator ever installed: never freed (blocks may outlive a switch), reachable from here
+// (no leak for LeakSanitizer), and reused when the same functions and user are installed again.
+std::atomic<const Allocator*> g_installed{nullptr};
 
 Header* header_of(void* p) { return reinterpret_cast<Header*>(static_cast<char*>(p) - sizeof(Header)); }
 
@@ -108,12 +112,20 @@ __attribute__((visibility("hidden"))) int bpc_detail_install_allocator(bpc_alloc
     g_current.store(&kSystem, std::memory_order_release);
     return 0;
   }
+  const Allocator* head = g_installed.load(std::memory_order_acquire);
+  for (const Allocator* r = head; r; r = r->next)
+    if (r->alloc == alloc && r->free == free_fn && r->user == user) {
+      g_current.store(r, std::memory_order_release);
+      return 0;
+    }
   void* mem = __real_malloc(sizeof(Allocator));
   if (!mem) return 1;
   Allocator* a = static_cast<Allocator*>(mem);
   a->alloc = alloc;
   a->free = free_fn;
   a->user = user;
+  a->next = head;
+  while (!g_installed.compare_exchange_weak(head, a, std::memory_order_acq_rel)) a->next = head;
   g_current.store(a, std::memory_order_release);
   return 0;
 }
