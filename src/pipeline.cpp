@@ -630,6 +630,27 @@ TextReading reading_of(model::Vocabulary::Encoded&& e) {
 }
 }  // namespace
 
+std::vector<std::string> split_then(const std::string& text) {
+  std::vector<std::string> parts;
+  std::vector<std::string> cur;
+  auto flush = [&] {
+    if (!cur.empty() && cur.back() == "and") cur.pop_back();
+    std::string part;
+    for (const auto& w : cur) part += (part.empty() ? "" : " ") + w;
+    if (!part.empty()) parts.push_back(part);
+    cur.clear();
+  };
+  for (const auto& w : model::tokenize(text)) {
+    if (w == "then") {
+      flush();
+    } else {
+      cur.push_back(w);
+    }
+  }
+  flush();
+  return parts;
+}
+
 std::string TextReading::text() const {
   std::string out;
   for (const auto& w : words) out += (out.empty() ? "" : " ") + w;

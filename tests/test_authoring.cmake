@@ -49,6 +49,10 @@ bpc_cli_test(authoring_timeline_unknown 1 "text 'qwerty': no word is known"
 bpc_cli_test(authoring_text_and_timeline 2 "give --text or --timeline, not both"
   "${_g}|--text|walks|--timeline|0:walks|--out|${_ao}/x.bvh")
 
+bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 100"
+  "${_g}|--text|a person walks forward and then waves|--out|${_ao}/then.bvh")
+bpc_cli_test(authoring_then_no_split 0 "^warning: unknown words ignored as <unk>: then\ngenerated 120 frames \\(lcm, 1 step, seed 0\\)"
+  "${_g}|--text|a person walks forward and then waves|--no-split|--out|${_ao}/then1.bvh")
 # continuation: the 120-frame motion written by authoring_word_map, continued to 300 frames
 bpc_cli_test(authoring_prefix 0 "generated 300 frames \\(lcm, 1 step, seed 3, 2 windows, seam mismatch"
   "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--frames|300|--seed|3|--out|${_ao}/continued.bvh"

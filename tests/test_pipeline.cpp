@@ -600,6 +600,16 @@ TEST(Pipeline, PrefixContinuesAMotion) {
   expect_error([&] { test_model().validate(q); }, "a prefix needs a model with a time-invariant latent");
 }
 
+TEST(Pipeline, SplitThen) {
+  using V = std::vector<std::string>;
+  EXPECT_EQ(split_then("A person walks forward and then waves."), (V{"a person walks forward", "waves"}));
+  EXPECT_EQ(split_then("walks, then runs, then bows"), (V{"walks", "runs", "bows"}));
+  EXPECT_EQ(split_then("a person waves"), (V{"a person waves"}));
+  EXPECT_EQ(split_then("then then walks and then"), (V{"walks"}));
+  EXPECT_EQ(split_then("Thenceforth walks"), (V{"thenceforth walks"}));  // only the word "then"
+  EXPECT_TRUE(split_then("123 !").empty());
+}
+
 TEST(Pipeline, TimelinePlanAndErrors) {
   const Model& model = fpt_model();
   GenerateParams p = params(SamplerKind::LCM, 1, 200);

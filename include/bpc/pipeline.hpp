@@ -334,6 +334,12 @@ class Context {
   std::unique_ptr<detail::ContextImpl> impl_;
 };
 
+/// The parts of a text joined by the word "then", as a text timeline's texts: "a person walks forward and then
+/// waves" -> {"a person walks forward", "waves"}. Each part is its words (tokenize: lower-case a-z) joined by
+/// single spaces; an "and" right before "then" is dropped, and so are empty parts. A text without "then" is
+/// one part (its words); a text without words gives none.
+std::vector<std::string> split_then(const std::string& text);
+
 /// The library version ("0.1.0").
 const char* version();
 

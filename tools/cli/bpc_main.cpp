@@ -97,6 +97,8 @@ const char* kGenerateUsage =
     "  --transition T     length of a timeline's transitions, centred on each start (default 32 frames; an\n"
     "                     even number of tokens; each segment must be at least this long)\n"
     "  --no-inpaint       windowed generation: windows independent, only cross-faded (a baseline)\n"
+    "  --no-split         keep a text with 'then' as one text (default: 'walks forward and then waves' is a\n"
+    "                     timeline of its parts, equally long; without --frames 5 s each)\n"
     "  --prefix REF.bvh   continue this motion (Bandai skeleton, centimetres): the result starts with it and goes\n"
     "                     on with --text; --frames counts the prefix (default: its length + 120)\n"
     "  --seed N           noise seed, 0 .. 2^64-1 (default 0)\n"
@@ -180,6 +182,7 @@ struct Args {
   bool json_flag = false;  // phase --json
   bool no_foot_lock = false;  // generate --no-foot-lock
   bool no_inpaint = false;    // generate --no-inpaint
+  bool no_split = false;      // generate --no-split
 };
 
 // Flags that take a value, per command; "--json" takes a value for generate only.
@@ -196,7 +199,7 @@ bool takes_value(const std::string& cmd, const std::string& flag) {
 }
 bool known_switch(const std::string& cmd, const std::string& flag) {
   return (cmd == "phase" && flag == "--json") ||
-         (cmd == "generate" && (flag == "--no-foot-lock" || flag == "--no-inpaint"));
+         (cmd == "generate" && (flag == "--no-foot-lock" || flag == "--no-inpaint" || flag == "--no-split"));
 }
 
 Args parse_args(int argc, char** argv) {
@@ -221,7 +224,8 @@ Args parse_args(int argc, char** argv) {
           a.single[s] = v;
         }
       } else if (known_switch(a.command, s)) {
-        (s == "--no-foot-lock" ? a.no_foot_lock : s == "--no-inpaint" ? a.no_inpaint : a.json_flag) = true;
+        (s == "--no-foot-lock" ? a.no_foot_lock : s == "--no-inpaint" ? a.no_inpaint : s == "--no-split" ? a.no_split
+                                                                                                    : a.json_flag) = true;
       } else {
         usage_error("unknown option '" + s + "' for 'bpc " + a.command + "'");
       }
@@ -442,6 +446,9 @@ int cmd_generate(const Args& a) {
   const std::string* prefix = get("--prefix");
   if (prefix) require_file(*prefix, "prefix BVH");
   if (prefix && !timeline.empty()) usage_error("--prefix continues one --text; a --timeline with a prefix is not supported");
+  // "walks forward and then waves": a timeline of the parts, equally long (--no-split: one text)
+  std::vector<std::string> then_parts;
+  if (timeline.empty() && !a.no_split && !prefix && !control) then_parts = bpc::split_then(p.text);
   // Every output is checked against every input before the model is loaded and anything is written.
   const std::string mdir = model_dir(a);
   std::vector<std::string> inputs = bpc_cli::model_files(mdir);
@@ -454,6 +461,20 @@ int cmd_generate(const Args& a) {
   const bpc::Model model = bpc::Model::load(mdir);
   std::optional<bpc::render::Poses> ghost;  // --preview: drawn behind the motion
   bpc::Context ctx(model);
+  if (then_parts.size() > 1) {
+    const int total = frames.value_or(static_cast<int>(then_parts.size()) * static_cast<int>(std::lround(5 * model.fps())));
+    std::string shown;
+    for (size_t i = 0; i < then_parts.size(); ++i) {
+      TimelineEntry e;
+      e.start.value = static_cast<double>(static_cast<long long>(i) * total / static_cast<long long>(then_parts.size()));
+      e.text = then_parts[i];
+      shown += (i ? "; " : "") + std::to_string(e.start.frames(model.fps())) + ":" + e.text;
+      timeline.push_back(std::move(e));
+    }
+    frames = total;
+    p.text.clear();
+    std::fprintf(stderr, "bpc: 'then' splits the text into a timeline: %s (--no-split: one text)\n", shown.c_str());
+  }
   if (timeline.empty()) {
     p.embedding = bpc_cli::embed_reporting(ctx, p.text);
   } else {
