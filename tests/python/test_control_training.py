@@ -44,6 +44,23 @@ class PairedEditLossTests(unittest.TestCase):
                                 DDPMSchedule(), 3.0, 0.0, random.Random(0))
         self.assertAlmostEqual(loss.item(), 1.0, places=5)
 
+    def test_a_phase_blind_denoiser_gets_no_credit(self):
+        # A real denoiser with the zero-initialised (residual-free) ControlNet ignores the phase: the loss must be
+        # exactly 1 for it. (Sharing the noise instead of the noisy input let such a denoiser score ~0.)
+        mu, tmask, refs, lat, embs, src, pairs = tiny_pool()
+        torch.manual_seed(0)
+        den = Denoiser(DCFG).eval()
+        gden = Denoiser(dict(DCFG, guidance_dim=16)).eval()
+        for kind, d in (("flow", den), ("lcm", gden)):
+            cn = PhaseControlNet({"denoiser": d.cfg, "cond_hidden": 16,
+                                  "phase_encoder": {"phase_dim": 20, "channels": [8], "kernel": 3, "n_latent": 4,
+                                                    "latent_dim": 8}})
+            cn.init_from_backbone(d)
+            with torch.no_grad():
+                loss = paired_edit_loss(cn, d, kind, lat, mu, tmask, refs, embs, src, pairs, DDPMSchedule(), 3.0,
+                                        0.0, random.Random(0))
+            self.assertAlmostEqual(loss.item(), 1.0, places=5, msg=kind)
+
     def test_reaches_the_zero_initialised_projections(self):
         mu, tmask, refs, lat, embs, src, pairs = tiny_pool()
         torch.manual_seed(0)

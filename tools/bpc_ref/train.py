@@ -711,13 +711,17 @@ def stage_control(args, cfg, backbone_kind):
                              {"params": fresh, "lr": tc["lr"] * tc.get("phase_lr_mult", 1.0)}], weight_decay=1e-4)
     name = "control-" + backbone_kind
     if getattr(args, "init", None) and not os.path.exists(os.path.join(args.run, name + ".pt")):
-        # fine-tune from an earlier ControlNet (e.g. the shipped one) instead of the backbone copy
-        cn.load_state_dict(torch.load(args.init)["modules"]["controlnet"])
+        # fine-tune from an earlier ControlNet instead of the backbone copy: a training checkpoint (.pt) or an
+        # exported model's controlnet_<backbone>.npz (a new machine has only the committed weights)
+        if args.init.endswith(".npz"):
+            cn.load_state_dict({k: torch.from_numpy(v) for k, v in np.load(args.init).items()})
+        else:
+            cn.load_state_dict(torch.load(args.init)["modules"]["controlnet"])
         print("[%s] initialised from %s" % (name, args.init), flush=True)
     st = Stage(args, name, {"controlnet": cn}, opt, tc["steps"], warmup=tc["warmup"])
-    # Paired edit loss: an amplitude-edited target (scale outside [1/1.16, 1.16]) and its source clip,
-    # generated from the same noise, time and text; the difference of the two predictions must match the
-    # difference of the two latents. An A edit moves the latent by ~1.4 % of its variance, so the plain
+    # Paired edit loss: an amplitude-edited target (scale outside [1/1.16, 1.16]) and its source clip; from
+    # the same noisy latent, time and text, the difference of the clean-latent predictions with the edited and
+    # the original phase must match the difference of the two latents. An A edit moves the latent by ~1.4 % of its variance, so the plain
     # diffusion loss gains almost nothing from following it (the earlier ControlNet's response to A was
     # uncorrelated with the true latent change: cosine 0.00); this term measures only the phase path's effect.
     # (F edits already respond through the diffusion loss: they move the latent ~10x more.)
@@ -828,45 +832,47 @@ def phase_consistency(lat, ext, z_hat, phase, lens, phase_ok, cc, k_ch, with_b):
 
 
 def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pairs, sched, w_default, p_drop, rng):
-    """Mean over a batch of (edited, original) pool indices (posterior means, shared noise / time / caption) of
-    |(pred_e - pred_o) - (z_e - z_o)|^2 / |z_e - z_o|^2, per pair: 1 when the prediction ignores the edit.
-    Per pair (each edit counts alike), the denominator floored at a quarter of the batch mean so that a
-    small edit does not dominate."""
-    idx = [e for e, _ in pairs] + [o for _, o in pairs]
+    """Mean over a batch of (edited, original) pool indices of |dx0 - (z_e - z_o)|^2 / |z_e - z_o|^2, where dx0 is
+    the difference of the clean-latent predictions for the SAME noisy input z_t (made from the original's
+    posterior mean) with the edited and with the original phase, same time and caption. 1 when the prediction
+    ignores the phase. The noisy input must be shared: with a shared noise instead, z_t itself carries
+    sqrt(abar) (z_e - z_o) and a phase-blind denoiser satisfies the loss exactly.
+    Per pair (each edit counts alike), the denominator floored at a quarter of the batch mean so that a small
+    edit does not dominate."""
     p = len(pairs)
-    tmask = tmask_all[idx]
+    idx_e, idx_o = [e for e, _ in pairs], [o for _, o in pairs]
+    tmask = tmask_all[idx_o]
     n = int(tmask.sum(1).max())
     tmask = tmask[:, :n]
-    z0 = (mu[idx][:, :n] - lat.mean[:n]) / lat.std[:n] * tmask[..., None].to(mu.dtype)
-    emb = drop_text(pick_embeddings(embs, [src[o] for _, o in pairs], rng), p_drop).repeat(2, 1)
-    lens = torch.tensor([refs[i].shape[0] for i in idx])
+    norm = lambda ids: (mu[ids][:, :n] - lat.mean[:n]) / lat.std[:n] * tmask[..., None].to(mu.dtype)
+    z_e, z_o = norm(idx_e), norm(idx_o)
+    emb = drop_text(pick_embeddings(embs, [src[o] for o in idx_o], rng), p_drop).repeat(2, 1)
+    lens = torch.tensor([refs[i].shape[0] for i in idx_e + idx_o])
     phase = torch.zeros(2 * p, int(lens.max()), refs[0].shape[1])
-    for j, i in enumerate(idx):
+    for j, i in enumerate(idx_e + idx_o):
         phase[j, : lens[j]] = refs[i]
     control = cn.control_embedding(phase, lens)
-    noise = torch.randn_like(z0[:p]).repeat(2, 1, 1)
+    noise = torch.randn_like(z_o)
+    tm2 = tmask.repeat(2, 1)
     if kind == "lcm":
-        t = (torch.randint(1, 11, (p,)) * 100 - 1).repeat(2)
-        zt = sched.add_noise(z0, noise, t)
+        t = torch.randint(1, 11, (p,)) * 100 - 1
+        zt = sched.add_noise(z_o, noise, t).repeat(2, 1, 1)
+        t2 = t.repeat(2).float()
         w = torch.full((2 * p,), w_default)
-        eps = backbone(zt, t.float(), emb, guidance=w, residuals=cn(zt, t.float(), emb, control, guidance=w,
-                                                                      tmask=tmask), tmask=tmask)
+        eps = backbone(zt, t2, emb, guidance=w, residuals=cn(zt, t2, emb, control, guidance=w, tmask=tm2), tmask=tm2)
         a = sched.alphas_cumprod.float()[t][:, None, None]
-        cs, co = zip(*[lcm_boundary(int(x)) for x in t])
-        pred = torch.tensor(co)[:, None, None] * (zt - (1 - a).sqrt() * eps) / a.sqrt() + \
-            torch.tensor(cs)[:, None, None] * zt
-        target = z0
+        d_x0 = -((1 - a) / a).sqrt() * (eps[:p] - eps[p:])
     else:
-        t = torch.rand(p).repeat(2)
-        zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
-        pred = backbone(zt, 1000 * t, emb, residuals=cn(zt, 1000 * t, emb, control, tmask=tmask), tmask=tmask)
-        target = noise - z0
-    m = tmask[:p, :, None].to(pred.dtype)
-    d_pred, d_true = pred[:p] - pred[p:], target[:p] - target[p:]
-    err = (m * (d_pred - d_true) ** 2).sum((1, 2))
+        t = torch.rand(p)
+        zt = ((1 - t)[:, None, None] * z_o + t[:, None, None] * noise).repeat(2, 1, 1)
+        v = backbone(zt, 1000 * t.repeat(2), emb, residuals=cn(zt, 1000 * t.repeat(2), emb, control, tmask=tm2),
+                     tmask=tm2)
+        d_x0 = -t[:, None, None] * (v[:p] - v[p:])
+    m = tmask[..., None].to(d_x0.dtype)
+    d_true = z_e - z_o
+    err = (m * (d_x0 - d_true) ** 2).sum((1, 2))
     size = (m * d_true ** 2).sum((1, 2))
     return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
-
 
 STAGES = {"augment": augmented_raw, "vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
           "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
@@ -881,8 +887,8 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--max-minutes", type=float, default=None)
     ap.add_argument("--steps", type=int, default=None, help="override the config's step count")
-    ap.add_argument("--init", default=None, help="control stages: start from this ControlNet checkpoint "
-                    "(fine-tuning) when the run has none of its own")
+    ap.add_argument("--init", default=None, help="control stages: start from this ControlNet (a run's "
+                    "control-*.pt or an exported controlnet_*.npz; fine-tuning) when the run has none of its own")
     ap.add_argument("--probe-every", type=int, default=0, help="control stages: run bpc_ref.control_probe "
                     "every N steps (log RUN/control-*.probe.jsonl)")
     args = ap.parse_args(argv)
