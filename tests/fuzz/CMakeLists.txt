@@ -8,8 +8,9 @@ endif()
 set(BPC_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
 foreach(t npz bvh edit model_json)
   add_executable(fuzz_${t} fuzz_${t}.cpp)
-  # the header-only parsers need no compiled library; the model loader is src/pipeline.cpp
-  target_link_libraries(fuzz_${t} PRIVATE $<IF:$<STREQUAL:${t},model_json>,bpc,bpc_headers>)
+  # the header-only parsers need no compiled library; the model loader is src/pipeline.cpp, reached through
+  # bpc_cxx (the C++ API: bpc itself carries only the C API's include path)
+  target_link_libraries(fuzz_${t} PRIVATE $<IF:$<STREQUAL:${t},model_json>,bpc_cxx,bpc_headers>)
   target_compile_options(fuzz_${t} PRIVATE ${BPC_FUZZ_FLAGS})
   target_link_options(fuzz_${t} PRIVATE ${BPC_FUZZ_FLAGS})
   target_compile_definitions(fuzz_${t} PRIVATE BPC_DATA_DIR="${BPC_DATA_DIR}")
