@@ -24,6 +24,7 @@ fi
 OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.check_extractor --model data/model --split test \
   --out docs/extractor_check.md
 include+=(docs/extractor_check.md)
+include+=(docs/long_motion.md)   # issue 14: seams, timelines, per-segment R@3 (measured by tools/bpc_ref/seams.py, timeline_eval.py)
 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.results \
   --model data/model --cache cache/motion --bpc build/bpc --out docs/results.md --include "${include[@]}"
 scripts/bench_aits.sh
