@@ -88,34 +88,31 @@ class RunGenerator:
 
     @torch.no_grad()
     def generate(self, emb, n_frames, seed, phase=None):
-        """Normalised features [T, D]: LCM 1 step (w = sampling.lcm_guidance) or flow 20 Euler steps (CFG
-        sampling.flow_guidance); phase = manifold [T, D_phase] or None."""
+        """Normalised features [T, D], sampled as the library samples (schedule.lcm_sample at the model's LCM
+        time steps, w = sampling.lcm_guidance; schedule.flow_sample with CFG sampling.flow_guidance);
+        phase = manifold [T, D_phase] or None."""
+        from .schedule import LCM_TIMESTEPS, flow_sample, lcm_sample
         n, ldim = self.vae.tokens_for(n_frames), self.cfg["vae"]["latent_dim"]
         g = torch.Generator().manual_seed(seed)
         z = torch.randn(1, n, ldim, generator=g)
         control = None
         if phase is not None:
             control = self.cn.control_embedding(phase[None].float(), torch.tensor([n_frames]))
+
+        def predict(zz, t, e, w=None):
+            res = None if control is None else self.cn(zz, t, e, control, guidance=w)
+            return self.den(zz, t, e, guidance=w, residuals=res)
+
         s = self.cfg["sampling"]
         if self.kind == "lcm":
             w = torch.tensor([float(s["lcm_guidance"])])
-            t = torch.tensor([999.0])
-            res = None if control is None else self.cn(z, t, emb, control, guidance=w)
-            eps = self.den(z, t, emb, guidance=w, residuals=res)
-            a = self.schedule.alphas_cumprod[999].float()
-            z = (z - (1 - a).sqrt() * eps) / a.sqrt()
+            ts = LCM_TIMESTEPS[s["lcm_steps"]]
+            noises = [torch.randn(1, n, ldim, generator=g) for _ in ts[1:]]
+            z = lcm_sample(lambda zz, t: predict(zz, torch.tensor([float(t)]), emb, w), z, self.schedule, ts, noises)
         else:
-            steps, gs = s["flow_steps"], s["flow_guidance"]
             zero = torch.zeros_like(emb)
-            for i in range(steps):
-                t = 1.0 - i / steps
-                tt = torch.tensor([1000.0 * t])
-                vs = []
-                for e in (emb, zero):
-                    res = None if control is None else self.cn(z, tt, e, control)
-                    vs.append(self.den(z, tt, e, residuals=res))
-                v = vs[1] + gs * (vs[0] - vs[1])
-                z = z - (1.0 / steps) * v
+            z = flow_sample(lambda zz, t, c: predict(zz, torch.tensor([1000.0 * t]), emb if c else zero), z,
+                            s["flow_steps"], s["flow_guidance"])
         z = z * self.lstd[:n] + self.lmean[:n]
         return self.vae.decode(z, n_frames)[0]
 

@@ -53,10 +53,9 @@ def run(args):
     with tempfile.TemporaryDirectory() as tmp:
         for seed in seeds_of(args.seeds):
             base, edit = os.path.join(tmp, "base%d.bvh" % seed), os.path.join(tmp, "edit%d.bvh" % seed)
-            # the unedited motion goes through the ControlNet too (identity edit), so that the ratio is the
+            # the unedited motion goes through the ControlNet too (an identity edit), so that the ratio is the
             # edit's effect and not the control's; --no-control-base compares with the uncontrolled motion
-            base_edits = [] if args.no_control_base else [args.edit[0].split("*=")[0].split("+=")[0] +
-                                                          ("+=0" if "+=" in args.edit[0] else "*=1")]
+            base_edits = [] if args.no_control_base else ["all.A*=1"]
             generate(args.bpc, args.text, args.frames, seed, args.sampler, base_edits, base)
             generate(args.bpc, args.text, args.frames, seed, args.sampler, args.edit, edit)
             mb, me = measure_bvh(base), measure_bvh(edit)
