@@ -132,11 +132,12 @@ def part_joints(skel, parts):
     return [skel.names.index(j) for p in parts for j in skel.d["body_parts"][p]]
 
 
-def edit_clip(clip, group, kind, value, part_freq_hz=None):
+def edit_clip(clip, group, kind, value, part_freq_hz=None, keep_length=False):
     """One augmented clip: (features [T', D], rows kept [start, end) of the original timeline).
 
     group in PART_GROUPS; kind A (value = scale), F (value = scale), S (value = cycles). part_freq_hz: the
-    part's dominant frequency, needed for S (the shift is d / F seconds)."""
+    part's dominant frequency, needed for S (the shift is d / F seconds). keep_length (S only): the part's
+    shifted timeline is held at its first / last frame instead of cropping the clip, so that T rows stay T."""
     skel = clip.skel
     joints = part_joints(skel, PART_GROUPS[group])
     trunk = 0 in joints
@@ -173,6 +174,9 @@ def edit_clip(clip, group, kind, value, part_freq_hz=None):
         k = int(round(value / part_freq_hz * skel.fps))  # frames the part runs ahead (negative: behind)
         if k == 0 or abs(k) > t_len - MIN_ROWS:
             return None, None
+        if keep_length:
+            quat[:, joints] = clip.quat[np.clip(np.arange(t_len) + k, 0, t_len - 1)][:, joints]
+            return clip.to_features(root, quat), (0, t_len)
         if k > 0:   # the part shows at frame t what it did at t + k: keep frames [0, T - k)
             quat = quat[: t_len - k].copy()
             quat[:, joints] = clip.quat[k:, joints]

@@ -87,21 +87,27 @@ class RunGenerator:
         return {k: v[0] for k, v in self.ext.extract(feats_norm[None]).items()}
 
     @torch.no_grad()
-    def generate(self, emb, n_frames, seed, phase=None):
+    def generate(self, emb, n_frames, seed, phase=None, ref_phase=None, gain=1.0):
         """Normalised features [T, D], sampled as the library samples (schedule.lcm_sample at the model's LCM
         time steps, w = sampling.lcm_guidance; schedule.flow_sample with CFG sampling.flow_guidance);
-        phase = manifold [T, D_phase] or None."""
+        phase = manifold [T, D_phase] or None. ref_phase (relative control, the library's edit mode): the
+        prediction is the uncontrolled one plus gain x (controlled with `phase` - controlled with ref_phase),
+        so that phase == ref_phase reproduces the uncontrolled motion exactly."""
         from .schedule import LCM_TIMESTEPS, flow_sample, lcm_sample
         n, ldim = self.vae.tokens_for(n_frames), self.cfg["vae"]["latent_dim"]
         g = torch.Generator().manual_seed(seed)
         z = torch.randn(1, n, ldim, generator=g)
-        control = None
-        if phase is not None:
-            control = self.cn.control_embedding(phase[None].float(), torch.tensor([n_frames]))
+        embed = lambda ph: self.cn.control_embedding(ph[None].float(), torch.tensor([n_frames]))
+        control = None if phase is None else embed(phase)
+        ref = None if ref_phase is None or phase is None else embed(ref_phase)
+
+        def controlled(zz, t, e, w, c):
+            return self.den(zz, t, e, guidance=w, residuals=None if c is None else self.cn(zz, t, e, c, guidance=w))
 
         def predict(zz, t, e, w=None):
-            res = None if control is None else self.cn(zz, t, e, control, guidance=w)
-            return self.den(zz, t, e, guidance=w, residuals=res)
+            if ref is None:
+                return controlled(zz, t, e, w, control)
+            return controlled(zz, t, e, w, None) + gain * (controlled(zz, t, e, w, control) - controlled(zz, t, e, w, ref))
 
         s = self.cfg["sampling"]
         if self.kind == "lcm":
@@ -150,11 +156,16 @@ def choose_cases(data, n_clips, seed=0):
     return out
 
 
-def run_probe(gen, data, n_clips=8, seed=0, log=print):
+def run_probe(gen, data, n_clips=8, seed=0, log=print, relative=False, gain=1.0, own=False):
+    """relative: edits as relative control (RunGenerator.generate's ref_phase = the unedited phase, times
+    gain); else absolute (the edited phase alone drives the ControlNet). own: the user's workflow of
+    `bpc generate --edit` (the phase edited is that of the uncontrolled motion, and the edit is measured
+    against the uncontrolled motion); else the paper's (the test clip's phase, edited vs unedited control)."""
     skel = load_skeleton()
+    rel = lambda ph: dict(ref_phase=ph, gain=gain) if relative else {}
     cases = choose_cases(data, n_clips, seed)
     rows = {c: {"amp": [], "freq": [], "lag": [], "extA": [], "local": []} for c in COMMANDS}
-    ident = []
+    ident, ident_own = [], []
     for key, idx in cases.items():
         joints = skel.part(key)
         others = [j for j in range(skel.n_joints) if j not in joints and j != 0]
@@ -162,17 +173,22 @@ def run_probe(gen, data, n_clips=8, seed=0, log=print):
             feats = data.feats[i]
             n = feats.shape[0]
             emb = gen.embed(data.captions[i][0])
-            params = gen.extract(feats)
-            base_phase = manifold(params, gen.with_b)
             sd = 1000 + i
-            base = gen.generate(emb, n, sd, base_phase)
+            free_feats = gen.generate(emb, n, sd)
+            free = _positions(free_feats, data)
+            own_params = gen.extract(free_feats)
+            params = own_params if own else gen.extract(feats)
+            base_phase = manifold(params, gen.with_b)
+            base = free_feats if own else gen.generate(emb, n, sd, base_phase, **rel(base_phase))
             pb = _positions(base, data)
-            if key == "right_up":   # identity drift, once per clip
-                free = _positions(gen.generate(emb, n, sd), data)
+            if key == "right_up":   # identity drift, once per clip: the clip's phase / the motion's own phase
                 other = _positions(gen.generate(emb, n, sd + 7), data)
-                d_id = np.sqrt(((pb - free) ** 2).sum(-1).mean())
-                d_seed = np.sqrt(((other - free) ** 2).sum(-1).mean())
-                ident.append(d_id / max(d_seed, 1e-9))
+                d_seed = max(np.sqrt(((other - free) ** 2).sum(-1).mean()), 1e-9)
+                dist = lambda p: np.sqrt(((p - free) ** 2).sum(-1).mean()) / d_seed
+                own_phase = manifold(own_params, gen.with_b)
+                ident_own.append(dist(_positions(gen.generate(emb, n, sd, own_phase, **rel(own_phase)), data)))
+                ident.append(dist(pb if not own else _positions(gen.generate(
+                    emb, n, sd, manifold(gen.extract(feats), gen.with_b)), data)))
             ext_base = gen.extract(base)
             hz = CM.dominant_frequency(pb, key, skel, relative_to_root=True)
             for c in COMMANDS:
@@ -181,7 +197,8 @@ def run_probe(gen, data, n_clips=8, seed=0, log=print):
                 _, kind, val = c
                 e = {"part": key, "kind": kind, "value": val, "channel": None, "start": None, "end": None,
                      "blend": 0}
-                edited = gen.generate(emb, n, sd, manifold(apply_edits(params, [e], gen.with_b), gen.with_b))
+                edited = gen.generate(emb, n, sd, manifold(apply_edits(params, [e], gen.with_b), gen.with_b),
+                                      **rel(base_phase))
                 pe = _positions(edited, data)
                 r = rows[c]
                 r["amp"].append(_rel(pe, joints).std(0).sum() / max(_rel(pb, joints).std(0).sum(), 1e-9))
@@ -192,10 +209,11 @@ def run_probe(gen, data, n_clips=8, seed=0, log=print):
                 pidx = [PARTS.index(p) for p in ({"legs": ["left_low", "right_low"]}.get(key, [key]))]
                 ee = gen.extract(edited)
                 r["extA"].append(float(ee["A"][:, pidx].mean() / ext_base["A"][:, pidx].mean()))
-                own = np.sqrt(((pe[:, joints] - pb[:, joints]) ** 2).sum(-1).mean())
-                oth = np.sqrt(((pe[:, others] - pb[:, others]) ** 2).sum(-1).mean())
-                r["local"].append(oth / max(own, 1e-9))
-    out = {"identity_vs_seed": float(np.median(ident)) if ident else float("nan"), "commands": {}}
+                d_part = np.sqrt(((pe[:, joints] - pb[:, joints]) ** 2).sum(-1).mean())
+                d_rest = np.sqrt(((pe[:, others] - pb[:, others]) ** 2).sum(-1).mean())
+                r["local"].append(d_rest / max(d_part, 1e-9))
+    med = lambda v: float(np.median(v)) if v else float("nan")
+    out = {"identity_vs_seed": med(ident), "identity_own_vs_seed": med(ident_own), "commands": {}}
     lines = ["| part | command | amp ratio | freq ratio | lag cycles | ext A ratio | locality |",
              "|---|---|---|---|---|---|---|"]
     for c, r in rows.items():
@@ -204,7 +222,8 @@ def run_probe(gen, data, n_clips=8, seed=0, log=print):
         lines.append("| %s | %s %s %g | %.2f | %.2f | %s | %.2f | %.2f |" % (
             c[0], c[1], "+" if c[1] == "S" else "x", c[2], med["amp"], med["freq"],
             "%.2f" % med["lag"] if c[1] == "S" else "-", med["extA"], med["local"]))
-    lines.append("identity control vs no control: %.2f of a new seed's change" % out["identity_vs_seed"])
+    lines.append("vs no control, as a fraction of a new seed's change: control with the test clip's phase %.2f, "
+                 "with the motion's own phase (identity) %.2f" % (out["identity_vs_seed"], out["identity_own_vs_seed"]))
     if log:
         log("\n".join(lines))
     return out
@@ -219,12 +238,17 @@ def main(argv=None):
     ap.add_argument("--controlnet", default=None, help="checkpoint (default RUN/control-BACKBONE.pt)")
     ap.add_argument("--clips", type=int, default=8)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--relative", action="store_true", help="relative control (uncontrolled + gain x the "
+                    "ControlNet's change between the edited and the clip's own phase)")
+    ap.add_argument("--gain", type=float, default=1.0)
+    ap.add_argument("--own", action="store_true", help="edit the uncontrolled motion's own phase and measure "
+                    "against the uncontrolled motion (what `bpc generate --edit` does)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     from .train import MotionData
     gen = RunGenerator(a.run, a.config, a.backbone, a.controlnet)
-    out = run_probe(gen, MotionData(a.cache, "test"), a.clips)
+    out = run_probe(gen, MotionData(a.cache, "test"), a.clips, relative=a.relative, gain=a.gain, own=a.own)
     if a.json:
         json.dump(out, open(a.json, "w"), indent=1)
 

@@ -16,8 +16,9 @@ def stage_summary(path):
     steps = [r for r in recs if "event" not in r]
     last = steps[-1]
     tail = steps[-5:]
+    # a resumed stage may log more terms than its first part did: only those every tail record has
     losses = {k: sum(r[k] for r in tail) / len(tail) for k in last
-              if k not in ("step", "wall_s", "T") and isinstance(last[k], (int, float))}
+              if k not in ("step", "wall_s", "T") and isinstance(last[k], (int, float)) and all(k in r for r in tail)}
     return {"steps": last["step"], "wall_min": max(r["wall_s"] for r in recs) / 60.0, "losses": losses}
 
 

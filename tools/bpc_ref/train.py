@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, latent_tokens
 from .phase import PhaseExtractor, PARTS, manifold
 from .schedule import DDPMSchedule, lcm_boundary
+from .skeleton import load_skeleton
 
 
 # --------------------------------------------------------------------------------------------------
@@ -211,6 +212,63 @@ def stage_vae(args, cfg):
         st.log(event="finished")
     else:
         st.save()
+
+
+VAE_DECODER_PARTS = ("decoder_latent_proj.", "mem_pos", "query_pos_decoder", "decoder.", "final_layer.")
+
+
+def stage_vae_decoder(args, cfg):
+    """Stage `vae-decoder` (after augment): fine-tune the VAE's decoder, the encoder frozen, on the training clips
+    and the phase-edit augmented targets (augment.py) alike. The small VAE decodes an amplitude-edited target's
+    latent back towards the captured range (waving clips, right arm A x s, log-slope of the root-relative pose
+    std: 0.66 for the augmented features, 0.41 after encode -> decode; A x 1.77 came back as x 1.10), so no
+    ControlNet could realise a larger edit than that. The encoder, and with it the latent space, its statistics
+    and every model trained on it, stay as they are: only what a latent decodes to changes.
+    Source: --init (a run's vae.pt) or the run's own vae.pt; writes RUN/vae-decoder.pt while it trains, and the
+    finished VAE to RUN/vae.pt (replacing a link to the source)."""
+    tc = {"steps": 1500, "batch": 32, "lr": 1e-4, "aug_frac": 0.5, **cfg["train"].get("vae_decoder", {})}
+    data = MotionData(args.cache, "train")
+    src_path = getattr(args, "init", None) or os.path.join(args.run, "vae.pt")
+    src = torch.load(src_path)
+    vae = MotionVAE(cfg["vae"], dropout=0.0)
+    vae.load_state_dict(src["modules"]["vae"])
+    dec = [p for n, p in vae.named_parameters() if n.startswith(VAE_DECODER_PARTS)]
+    for n, p in vae.named_parameters():
+        p.requires_grad_(n.startswith(VAE_DECODER_PARTS))
+    aug = [it["feats"] for it in torch.load(os.path.join(args.run, "augmented_raw.pt"))["items"]]
+    feet = FootLoss(data)
+    opt = adamw(dec, tc["lr"])
+    st = Stage(args, "vae-decoder", {"vae": vae}, opt, tc["steps"], warmup=50)
+    rng = random.Random(77 + st.step)
+    torch.manual_seed(77 + st.step)
+    vae.train()
+    while not st.done() and not st.out_of_time():
+        st.set_lr()
+        clips = [aug[rng.randrange(len(aug))] if rng.random() < tc["aug_frac"] else data.feats[rng.randrange(len(data))]
+                 for _ in range(tc["batch"])]
+        x, mask, _ = pad_clips(clips)
+        with torch.no_grad():
+            mu, logvar = vae.encode(x, mask)
+            z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+        rec = vae.decode(z, x.shape[1], mask)
+        m = mask[..., None].to(rec.dtype)
+        l_rec = (F.smooth_l1_loss(rec, x, reduction="none") * m).sum() / (m.sum() * x.shape[-1])
+        l_foot = feet.skating(rec * m, x * m)
+        loss = l_rec + cfg["train"]["vae"].get("foot_weight", 0.0) * l_foot
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(dec, 1.0)
+        opt.step()
+        st.tick({"loss": loss.item(), "rec": l_rec.item(), "foot": l_foot.item()})
+    st.extra["latent_mean"], st.extra["latent_std"] = src["latent_mean"], src["latent_std"]
+    st.extra["decoder_source"] = src_path
+    st.save(final=st.done())
+    if st.done():
+        ck = torch.load(st.path)
+        tmp = os.path.join(args.run, "vae.pt.tmp")
+        torch.save({**ck, "final": True}, tmp)
+        os.replace(tmp, os.path.join(args.run, "vae.pt"))
+        st.log(event="finished")
 
 
 class FootLoss:
@@ -725,10 +783,31 @@ def stage_control(args, cfg, backbone_kind):
     # diffusion loss gains almost nothing from following it (the earlier ControlNet's response to A was
     # uncorrelated with the true latent change: cosine 0.00); this term measures only the phase path's effect.
     # (F edits already respond through the diffusion loss: they move the latent ~10x more.)
+    # `pair_kinds` (default A only) widens the pairs to F and S edits; only pairs whose two latents have the
+    # same length can be compared token by token (F > 1 shortens a clip, so most of those drop out).
+    kinds = tc.get("pair_kinds", ["A"])
+    big = lambda e: (abs(e[2]) >= tc.get("pair_min_shift", 0.1) if e[1] == "S"
+                     else abs(math.log(e[2])) >= tc.get("pair_min_log_scale", 0.15))
     pairs = [(len(data) + k, s) for k, (s, e) in enumerate(zip(aug["src"], aug["edits"]))
-             if e[1] == "A" and abs(math.log(e[2])) >= tc.get("pair_min_log_scale", 0.15)] if n_aug else []
+             if e[1] in kinds and big(e)] if n_aug else []
     pairs = [(e, o) for e, o in pairs if torch.equal(tmask_all[e], tmask_all[o])]
+    print("[%s] %d edit pairs (%s)" % (name, len(pairs), ",".join(kinds)), flush=True)
     n_pair = min(tc.get("pair_batch", 0), len(pairs))
+    pool = None
+    if tc.get("own_pool", 0) and backbone_kind == "lcm":
+        path = os.path.join(args.run, "generated_pool_lcm.pt")
+        if os.path.exists(path):
+            pool = torch.load(path)
+        else:
+            t_pool = time.time()
+            pool = generated_edit_pool(backbone, lat, ext, embs, data, tc["own_pool"], DDPMSchedule(),
+                                       cfg["sampling"]["lcm_guidance"], with_b)
+            torch.save(pool, path)
+            print("[%s] generated edit pool: %d items, %.0f s" % (name, len(pool["z_T"]), time.time() - t_pool),
+                  flush=True)
+        by_len = {}
+        for i, p in enumerate(pool["p_free"]):
+            by_len.setdefault(p.shape[0], []).append(i)
     probe = None
     if getattr(args, "probe_every", 0):
         from .control_probe import RunGenerator, run_probe
@@ -779,14 +858,29 @@ def stage_control(args, cfg, backbone_kind):
         if n_pair:
             l_pair = paired_edit_loss(cn, backbone, backbone_kind, lat, mu, tmask_all, refs, embs, src,
                                       [pairs[rng.randrange(len(pairs))] for _ in range(n_pair)], sched, w_default,
-                                      tc.get("text_dropout", 0.1), rng)
+                                      tc.get("text_dropout", 0.1), rng, tc.get("pair_lcm_timesteps"))
             loss = loss + tc.get("lambda_pair", 1.0) * l_pair
+        l_ident = torch.zeros(())
+        if tc.get("ident_batch", 0):
+            lengths = [refs[i].shape[0] for i in range(len(data))]
+            l_ident = (identity_loss(cn, backbone, lat, ext, embs, lengths, tc["ident_batch"], sched, w_default,
+                                     with_b, rng) if backbone_kind == "lcm" else
+                       identity_loss_flow(cn, backbone, lat, ext, embs, lengths, tc["ident_batch"], with_b, rng,
+                                          cfg["sampling"]["flow_steps"], cfg["sampling"]["flow_guidance"]))
+            loss = loss + tc.get("lambda_ident", 1.0) * l_ident
+        l_own_id, l_own_pair = torch.zeros(()), torch.zeros(())
+        if pool is not None:
+            bucket = by_len[rng.choice(sorted(by_len))]
+            ids = [bucket[rng.randrange(len(bucket))] for _ in range(tc.get("own_batch", 8))]
+            l_own_id, l_own_pair = own_edit_loss(cn, backbone, pool, ids, sched, w_default)
+            loss = loss + tc.get("lambda_own_ident", 1.0) * l_own_id + tc.get("lambda_own_pair", 1.0) * l_own_pair
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(cn.parameters(), 1.0)
         opt.step()
         st.tick({"loss": loss.item(), "dm": l_dm.item(), "phase": l_phase.item(), "amp": l_amp.item(),
-                 "pair": l_pair.item()}, every=25)
+                 "pair": l_pair.item(), "ident": l_ident.item(), "own_id": l_own_id.item(),
+                 "own_pair": l_own_pair.item()}, every=25)
         if probe and st.step % args.probe_every == 0:
             cn.eval()
             probe[0].cn = cn
@@ -831,14 +925,153 @@ def phase_consistency(lat, ext, z_hat, phase, lens, phase_ok, cc, k_ch, with_b):
     return l_phase, l_amp
 
 
-def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pairs, sched, w_default, p_drop, rng):
+def identity_loss(cn, backbone, lat, ext, embs, lengths, k, sched, w, with_b, rng, t_id=799):
+    """Identity control must reproduce the uncontrolled motion (issue 10: a user extracts a generated motion's
+    phase, edits it and regenerates; with no edit, the controlled motion must be the one they had). For k captions
+    and one clip length, from one noise z_T at the library's 1-step LCM time: z_free = the frozen backbone's
+    prediction without control, p = the frozen extractor's phase of its decoded motion, and the ControlNet with
+    p must predict z_free again (MSE on the normalised latent). Together with the paired loss (edited minus
+    original prediction = latent change of the edit) the edit is then made relative to the user's motion."""
+    n_frames = lengths[rng.randrange(len(lengths))]
+    ids = [rng.randrange(len(embs)) for _ in range(k)]
+    emb = pick_embeddings(embs, ids, rng)
+    n = lat.vae.tokens_for(n_frames)
+    z_t = torch.randn(k, n, lat.mean.shape[-1])
+    t = torch.full((k,), float(t_id))
+    wv = torch.full((k,), w)
+    a = sched.alphas_cumprod.float()[t_id]
+    c_skip, c_out = lcm_boundary(t_id)
+    clean = lambda eps: c_out * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z_t
+    with torch.no_grad():
+        z_free = clean(backbone(z_t, t, emb, guidance=wv))
+        phase = manifold(ext.extract(lat.decode(z_free, n_frames)), with_b)
+    control = cn.control_embedding(phase, torch.full((k,), n_frames))
+    z_ctrl = clean(backbone(z_t, t, emb, guidance=wv, residuals=cn(z_t, t, emb, control, guidance=wv)))
+    return ((z_ctrl - z_free) ** 2).mean()
+
+
+POOL_LENGTHS = (48, 64, 80, 100, 120, 160, 196)  # frames; a batch of the pool shares one length
+
+
+def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_b, lengths=POOL_LENGTHS, seed=0,
+                        t_id=799, log=print):
+    """Edit targets on the backbone's OWN motions (the user's workflow: generate, extract, edit, regenerate).
+    Per item: a caption and length of a training clip, a noise z_T, the 1-step LCM motion z_free without control,
+    its decoded features' phase (the extractor, as the library extracts it) edited parametrically as the library
+    edits it (A x s, F x s <= 1, S + d), and the target: z_free plus the latent change that the edit makes in
+    joint space (augment.edit_clip on the decoded motion, VAE-encoded, minus the encoding of the unedited
+    round trip, so that the encoder's own error cancels). Returns a dict of lists, one entry per item."""
+    from .augment import JointClip, PART_GROUPS, edit_clip, random_edit
+    from .control_metrics import phase_advance_hz
+    from .phase import apply_edits
+    skel = load_skeleton()
+    rng = random.Random(seed)
+    g = torch.Generator().manual_seed(seed)
+    a = sched.alphas_cumprod.float()[t_id]
+    c_skip, c_out = lcm_boundary(t_id)
+    out = {k: [] for k in ("z_T", "emb", "z_free", "p_free", "p_edit", "delta", "edit")}
+    tries = 0
+    while len(out["z_T"]) < n_items and tries < 4 * n_items:
+        tries += 1
+        c = rng.randrange(len(embs))
+        n_frames = rng.choice(lengths)
+        emb = embs[c][rng.randrange(embs[c].shape[0])][None]
+        n = lat.vae.tokens_for(n_frames)
+        z_t = torch.randn(1, n, lat.mean.shape[-1], generator=g)
+        with torch.no_grad():
+            eps = backbone(z_t, torch.tensor([float(t_id)]), emb, guidance=torch.tensor([w]))
+            z_free = c_out * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z_t
+            feats = lat.decode(z_free, n_frames)
+            params = {k: v[0] for k, v in ext.extract(feats).items()}
+        group, kind, value = random_edit(rng)
+        if kind == "F" and value > 1:
+            value = 1 / value  # a speed-up shortens the clip; only slow-downs keep T rows
+        rate = None
+        if kind == "S":
+            rate = float(np.mean([phase_advance_hz(params["A"][:, PARTS.index(p)].numpy(),
+                                                   params["S"][:, PARTS.index(p)].numpy(), skel.fps)
+                                  for p in PART_GROUPS[group]]))
+            if rate < 0.2:
+                continue
+        raw = feats[0].numpy() * data.std + data.mean
+        clip = JointClip(raw, skel)
+        edited, span = edit_clip(clip, group, kind, value, rate, keep_length=True)
+        same, _ = edit_clip(clip, group, "A", 1.0)
+        if edited is None or span != (0, n_frames) or not np.isfinite(edited).all():
+            continue
+        norm = lambda f: torch.from_numpy(((f - data.mean) / data.std).astype(np.float32))
+        with torch.no_grad():
+            mu, _, _ = encode_all(lat.vae, [norm(edited), norm(same)])
+        delta = (mu[0, :n] - mu[1, :n]) / lat.std[:n]
+        e = {"part": group, "kind": kind, "value": value, "channel": None, "start": None, "end": None, "blend": 0}
+        out["z_T"].append(z_t[0]); out["emb"].append(emb[0]); out["z_free"].append(z_free[0])
+        out["p_free"].append(manifold(params, with_b).float()); out["delta"].append(delta)
+        out["p_edit"].append(manifold(apply_edits(params, [e], with_b), with_b).float())
+        out["edit"].append((group, kind, value))
+        if log and len(out["z_T"]) % 250 == 0:
+            log("[generated pool] %d / %d" % (len(out["z_T"]), n_items))
+    return out
+
+
+def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799):
+    """On pool items (generated_edit_pool, same length within the batch): (identity, pair) losses at the 1-step
+    LCM time. identity = MSE(controlled prediction with the motion's own phase, z_free); pair = as
+    paired_edit_loss, |d_pred - delta|^2 / |delta|^2 (floored at a quarter of the batch mean), d_pred = the
+    prediction with the edited phase minus that with the own phase, from the same z_T."""
+    k = len(ids)
+    st = lambda key: torch.stack([pool[key][i] for i in ids])
+    z_t, emb, z_free, delta = st("z_T"), st("emb"), st("z_free"), st("delta")
+    phase = torch.cat([st("p_edit"), st("p_free")])
+    n_frames = phase.shape[1]
+    z2, e2 = z_t.repeat(2, 1, 1), emb.repeat(2, 1)
+    t = torch.full((2 * k,), float(t_id))
+    wv = torch.full((2 * k,), w)
+    control = cn.control_embedding(phase, torch.full((2 * k,), n_frames))
+    eps = backbone(z2, t, e2, guidance=wv, residuals=cn(z2, t, e2, control, guidance=wv))
+    a = sched.alphas_cumprod.float()[t_id]
+    c_skip, c_out = lcm_boundary(t_id)
+    z_hat = c_out * (z2 - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z2
+    l_id = ((z_hat[k:] - z_free) ** 2).mean()
+    d_pred = z_hat[:k] - z_hat[k:]
+    err = ((d_pred - delta) ** 2).sum((1, 2))
+    size = (delta ** 2).sum((1, 2))
+    return l_id, (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
+
+
+def identity_loss_flow(cn, backbone, lat, ext, embs, lengths, k, with_b, rng, steps, guidance):
+    """identity_loss for the flow backbone: z_free sampled without control as the library samples (Euler,
+    CFG), p its decoded motion's phase; at a random point of the straight path from z_T to z_free, the
+    controlled velocity with p must equal the uncontrolled one (half of the items unconditional, as CFG
+    evaluates both), so that the controlled trajectory with the motion's own phase is the uncontrolled one."""
+    from .schedule import flow_sample
+    n_frames = lengths[rng.randrange(len(lengths))]
+    emb = pick_embeddings(embs, [rng.randrange(len(embs)) for _ in range(k)], rng)
+    n = lat.vae.tokens_for(n_frames)
+    z_1 = torch.randn(k, n, lat.mean.shape[-1])
+    with torch.no_grad():
+        zero = torch.zeros_like(emb)
+        z_free = flow_sample(lambda zz, t, c: backbone(zz, torch.full((k,), 1000.0 * t), emb if c else zero),
+                             z_1, steps, guidance)
+        phase = manifold(ext.extract(lat.decode(z_free, n_frames)), with_b)
+        t = torch.rand(k)
+        z_t = (1 - t)[:, None, None] * z_free + t[:, None, None] * z_1
+        cond = emb * (torch.arange(k) % 2 == 0).to(emb.dtype)[:, None]
+        v_free = backbone(z_t, 1000 * t, cond)
+    control = cn.control_embedding(phase, torch.full((k,), n_frames))
+    v_ctrl = backbone(z_t, 1000 * t, cond, residuals=cn(z_t, 1000 * t, cond, control))
+    return ((v_ctrl - v_free) ** 2).mean()
+
+
+def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pairs, sched, w_default, p_drop, rng,
+                     lcm_timesteps=None):
     """Mean over a batch of (edited, original) pool indices of |dx0 - (z_e - z_o)|^2 / |z_e - z_o|^2, where dx0 is
     the difference of the clean-latent predictions for the SAME noisy input z_t (made from the original's
     posterior mean) with the edited and with the original phase, same time and caption. 1 when the prediction
     ignores the phase. The noisy input must be shared: with a shared noise instead, z_t itself carries
     sqrt(abar) (z_e - z_o) and a phase-blind denoiser satisfies the loss exactly.
     Per pair (each edit counts alike), the denominator floored at a quarter of the batch mean so that a small
-    edit does not dominate."""
+    edit does not dominate. lcm_timesteps: the LCM time steps to draw from (default every boundary 99..999;
+    the library's 1-step LCM samples at 799 only, so that step is where following an edit matters)."""
     p = len(pairs)
     idx_e, idx_o = [e for e, _ in pairs], [o for _, o in pairs]
     tmask = tmask_all[idx_o]
@@ -855,7 +1088,8 @@ def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pa
     noise = torch.randn_like(z_o)
     tm2 = tmask.repeat(2, 1)
     if kind == "lcm":
-        t = torch.randint(1, 11, (p,)) * 100 - 1
+        t = (torch.tensor([lcm_timesteps[rng.randrange(len(lcm_timesteps))] for _ in range(p)]) if lcm_timesteps
+             else torch.randint(1, 11, (p,)) * 100 - 1)
         zt = sched.add_noise(z_o, noise, t).repeat(2, 1, 1)
         t2 = t.repeat(2).float()
         w = torch.full((2 * p,), w_default)
@@ -874,7 +1108,7 @@ def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pa
     size = (m * d_true ** 2).sum((1, 2))
     return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
 
-STAGES = {"augment": augmented_raw, "vae": stage_vae, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
+STAGES = {"augment": augmented_raw, "vae": stage_vae, "vae-decoder": stage_vae_decoder, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
           "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
 
 
@@ -887,7 +1121,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--max-minutes", type=float, default=None)
     ap.add_argument("--steps", type=int, default=None, help="override the config's step count")
-    ap.add_argument("--init", default=None, help="control stages: start from this ControlNet (a run's "
+    ap.add_argument("--init", default=None, help="vae-decoder: the VAE to start from (default RUN/vae.pt); control stages: start from this ControlNet (a run's "
                     "control-*.pt or an exported controlnet_*.npz; fine-tuning) when the run has none of its own")
     ap.add_argument("--probe-every", type=int, default=0, help="control stages: run bpc_ref.control_probe "
                     "every N steps (log RUN/control-*.probe.jsonl)")
