@@ -217,7 +217,7 @@ def stage_vae(args, cfg):
 VAE_DECODER_PARTS = ("decoder_latent_proj.", "mem_pos", "query_pos_decoder", "decoder.", "final_layer.")
 
 
-def stage_vae_decoder(args, cfg):
+def stage_vae_decoder(args, cfg, whole=False):
     """Stage `vae-decoder` (after augment): fine-tune the VAE's decoder, the encoder frozen, on the training clips
     and the phase-edit augmented targets (augment.py) alike. The small VAE decodes an amplitude-edited target's
     latent back towards the captured range (waving clips, right arm A x s, log-slope of the root-relative pose
@@ -225,20 +225,27 @@ def stage_vae_decoder(args, cfg):
     ControlNet could realise a larger edit than that. The encoder, and with it the latent space, its statistics
     and every model trained on it, stay as they are: only what a latent decodes to changes.
     Source: --init (a run's vae.pt) or the run's own vae.pt; writes RUN/vae-decoder.pt while it trains, and the
-    finished VAE to RUN/vae.pt (replacing a link to the source)."""
-    tc = {"steps": 1500, "batch": 32, "lr": 1e-4, "aug_frac": 0.5, **cfg["train"].get("vae_decoder", {})}
+    finished VAE to RUN/vae.pt (replacing a link to the source).
+    whole (stage `vae-augmented`): encoder and decoder both, with the KL term, and new latent statistics: a new
+    latent space, so every later stage has to be retrained on it (the decoder alone did not help: the encoder
+    maps an amplitude-edited motion close to the captured one, docs/control_training.md finding 8)."""
+    name = "vae-augmented" if whole else "vae-decoder"
+    tc = {"steps": 1500, "batch": 32, "lr": 1e-4, "aug_frac": 0.5,
+          **cfg["train"].get("vae_augmented" if whole else "vae_decoder", {})}
     data = MotionData(args.cache, "train")
     src_path = getattr(args, "init", None) or os.path.join(args.run, "vae.pt")
     src = torch.load(src_path)
     vae = MotionVAE(cfg["vae"], dropout=0.0)
     vae.load_state_dict(src["modules"]["vae"])
     dec = [p for n, p in vae.named_parameters() if n.startswith(VAE_DECODER_PARTS)]
+    if whole:
+        dec = list(vae.parameters())
     for n, p in vae.named_parameters():
-        p.requires_grad_(n.startswith(VAE_DECODER_PARTS))
+        p.requires_grad_(whole or n.startswith(VAE_DECODER_PARTS))
     aug = [it["feats"] for it in torch.load(os.path.join(args.run, "augmented_raw.pt"))["items"]]
     feet = FootLoss(data)
     opt = adamw(dec, tc["lr"])
-    st = Stage(args, "vae-decoder", {"vae": vae}, opt, tc["steps"], warmup=50)
+    st = Stage(args, name, {"vae": vae}, opt, tc["steps"], warmup=50)
     rng = random.Random(77 + st.step)
     torch.manual_seed(77 + st.step)
     vae.train()
@@ -247,7 +254,7 @@ def stage_vae_decoder(args, cfg):
         clips = [aug[rng.randrange(len(aug))] if rng.random() < tc["aug_frac"] else data.feats[rng.randrange(len(data))]
                  for _ in range(tc["batch"])]
         x, mask, _ = pad_clips(clips)
-        with torch.no_grad():
+        with torch.set_grad_enabled(whole):
             mu, logvar = vae.encode(x, mask)
             z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
         rec = vae.decode(z, x.shape[1], mask)
@@ -255,12 +262,20 @@ def stage_vae_decoder(args, cfg):
         l_rec = (F.smooth_l1_loss(rec, x, reduction="none") * m).sum() / (m.sum() * x.shape[-1])
         l_foot = feet.skating(rec * m, x * m)
         loss = l_rec + cfg["train"]["vae"].get("foot_weight", 0.0) * l_foot
+        if whole:
+            tmk = vae.token_mask(mask.sum(1).tolist(), mu.shape[1])[..., None].to(mu.dtype)
+            kl = (0.5 * (mu ** 2 + logvar.exp() - 1 - logvar) * tmk).sum() / (tmk.sum() * mu.shape[-1])
+            loss = loss + cfg["train"]["vae"]["kl_weight"] * kl
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(dec, 1.0)
         opt.step()
         st.tick({"loss": loss.item(), "rec": l_rec.item(), "foot": l_foot.item()})
-    st.extra["latent_mean"], st.extra["latent_std"] = src["latent_mean"], src["latent_std"]
+    if whole and st.done():
+        vae.eval()
+        st.extra["latent_mean"], st.extra["latent_std"] = latent_stats(vae, data)
+    elif not whole:
+        st.extra["latent_mean"], st.extra["latent_std"] = src["latent_mean"], src["latent_std"]
     st.extra["decoder_source"] = src_path
     st.save(final=st.done())
     if st.done():
@@ -1108,7 +1123,8 @@ def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pa
     size = (m * d_true ** 2).sum((1, 2))
     return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
 
-STAGES = {"augment": augmented_raw, "vae": stage_vae, "vae-decoder": stage_vae_decoder, "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
+STAGES = {"augment": augmented_raw, "vae": stage_vae, "vae-decoder": stage_vae_decoder,
+          "vae-augmented": lambda a, c: stage_vae_decoder(a, c, whole=True), "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,
           "control-lcm": lambda a, c: stage_control(a, c, "lcm"), "control-flow": lambda a, c: stage_control(a, c, "flow")}
 
 
