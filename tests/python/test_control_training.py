@@ -13,7 +13,7 @@ torch.set_num_threads(1)
 from bpc_ref.control_probe import _lag_cycles
 from bpc_ref.models import Denoiser, PhaseControlNet
 from bpc_ref.schedule import DDPMSchedule
-from bpc_ref.train import identity_loss, identity_loss_flow, own_edit_loss, paired_edit_loss
+from bpc_ref.train import identity_loss, identity_loss_flow, own_edit_loss, paired_edit_loss, part_amplitude_error
 
 DCFG = dict(n_latent=4, latent_dim=8, d_model=16, n_heads=4, ff_size=32, n_layers=3, text_dim=8, time_dim=16,
             guidance_dim=0)
@@ -197,6 +197,26 @@ class LengthKeepingShiftTests(unittest.TestCase):
         self.assertLess(dq(moved.quat[: T - k - 1, part], base.quat[k: T - 1, part]), 1e-4)
         self.assertLess(dq(moved.quat[:, rest], base.quat[:, rest]), 1e-4)
         self.assertGreater(dq(moved.quat[:, part], base.quat[:, part]), 1e-3)
+
+
+class PartAmplitudeErrorTests(unittest.TestCase):
+    def test_measures_the_lost_amplitude_in_metres_on_valid_frames(self):
+        data = types.SimpleNamespace(mean=np.zeros(257, np.float32), std=np.full(257, 2.0, np.float32))
+        t = torch.linspace(0, 6.28, 40)
+        x = torch.zeros(1, 48, 257)
+        x[0, :40, 4:64] = torch.sin(t)[:, None]          # normalised; x2 in metres
+        x[0, 40:] = 100.0                                # padding: must not count
+        mask = (torch.arange(48) < 40)[None]
+        self.assertAlmostEqual(part_amplitude_error(x, x, mask, data).item(), 0.0, places=6)
+        half = x.clone()
+        half[0, :40, 4:64] *= 0.5
+        err = part_amplitude_error(half, x, mask, data)
+        std = float((2 * torch.sin(t)).std())
+        self.assertAlmostEqual(err.item(), 0.5 * std, places=4)
+        half.requires_grad_(True)
+        part_amplitude_error(half, x, mask, data).backward()
+        self.assertGreater(float(half.grad[0, :40, 4:64].abs().sum()), 0.0)
+        self.assertEqual(float(half.grad[0, 40:].abs().sum()), 0.0)
 
 
 class LagTests(unittest.TestCase):

@@ -262,6 +262,10 @@ def stage_vae_decoder(args, cfg, whole=False):
         l_rec = (F.smooth_l1_loss(rec, x, reduction="none") * m).sum() / (m.sum() * x.shape[-1])
         l_foot = feet.skating(rec * m, x * m)
         loss = l_rec + cfg["train"]["vae"].get("foot_weight", 0.0) * l_foot
+        if whole and tc.get("part_amp_weight", 0.0):
+            # each part's motion amplitude (per-joint temporal std of the root-relative `ric` positions, metres)
+            # must survive the round trip: the plain reconstruction loss lets a 5-10 cm wave edit blur away
+            loss = loss + tc["part_amp_weight"] * part_amplitude_error(rec, x, mask, data)
         if whole:
             tmk = vae.token_mask(mask.sum(1).tolist(), mu.shape[1])[..., None].to(mu.dtype)
             kl = (0.5 * (mu ** 2 + logvar.exp() - 1 - logvar) * tmk).sum() / (tmk.sum() * mu.shape[-1])
@@ -284,6 +288,22 @@ def stage_vae_decoder(args, cfg, whole=False):
         torch.save({**ck, "final": True}, tmp)
         os.replace(tmp, os.path.join(args.run, "vae.pt"))
         st.log(event="finished")
+
+
+def part_amplitude_error(rec, x, mask, data, ric=(4, 64)):
+    """Mean |std_t(rec) - std_t(x)| (metres) over the joints' root-relative positions (the `ric` slice of the
+    features, docs/data.md), valid frames only; rec, x normalised [B, T, 257], mask [B, T]."""
+    lo, hi = ric
+    mean = torch.from_numpy(data.mean[lo:hi]).to(rec.dtype)
+    std = torch.from_numpy(data.std[lo:hi]).to(rec.dtype)
+    m = mask[..., None].to(rec.dtype)
+    n = m.sum(1).clamp(min=2.0)
+
+    def temporal_std(f):
+        p = f[..., lo:hi] * std + mean
+        mu = (p * m).sum(1) / n
+        return ((((p - mu[:, None]) ** 2) * m).sum(1) / (n - 1)).clamp(min=1e-10).sqrt()
+    return (temporal_std(rec) - temporal_std(x)).abs().mean()
 
 
 class FootLoss:
