@@ -90,9 +90,9 @@ class RunGenerator:
     def generate(self, emb, n_frames, seed, phase=None, ref_phase=None, gain=1.0):
         """Normalised features [T, D], sampled as the library samples (schedule.lcm_sample at the model's LCM
         time steps, w = sampling.lcm_guidance; schedule.flow_sample with CFG sampling.flow_guidance);
-        phase = manifold [T, D_phase] or None. ref_phase (relative control, the library's edit mode): the
-        prediction is the uncontrolled one plus gain x (controlled with `phase` - controlled with ref_phase),
-        so that phase == ref_phase reproduces the uncontrolled motion exactly."""
+        phase = manifold [T, D_phase] or None. ref_phase (relative control, a probe-only experiment; the library
+        does not sample this way): the prediction is the uncontrolled one plus gain x (controlled with `phase` -
+        controlled with ref_phase), so that phase == ref_phase reproduces the uncontrolled motion exactly."""
         from .schedule import LCM_TIMESTEPS, flow_sample, lcm_sample
         n, ldim = self.vae.tokens_for(n_frames), self.cfg["vae"]["latent_dim"]
         g = torch.Generator().manual_seed(seed)

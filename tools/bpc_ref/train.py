@@ -237,11 +237,9 @@ def stage_vae_decoder(args, cfg, whole=False):
     src = torch.load(src_path)
     vae = MotionVAE(cfg["vae"], dropout=0.0)
     vae.load_state_dict(src["modules"]["vae"])
-    dec = [p for n, p in vae.named_parameters() if n.startswith(VAE_DECODER_PARTS)]
-    if whole:
-        dec = list(vae.parameters())
     for n, p in vae.named_parameters():
         p.requires_grad_(whole or n.startswith(VAE_DECODER_PARTS))
+    dec = [p for p in vae.parameters() if p.requires_grad]
     aug = [it["feats"] for it in torch.load(os.path.join(args.run, "augmented_raw.pt"))["items"]]
     feet = FootLoss(data)
     opt = adamw(dec, tc["lr"])
@@ -828,6 +826,7 @@ def stage_control(args, cfg, backbone_kind):
     pairs = [(e, o) for e, o in pairs if torch.equal(tmask_all[e], tmask_all[o])]
     print("[%s] %d edit pairs (%s)" % (name, len(pairs), ",".join(kinds)), flush=True)
     n_pair = min(tc.get("pair_batch", 0), len(pairs))
+    lengths = [refs[i].shape[0] for i in range(len(data))]  # identity-loss lengths: the training clips'
     pool = None
     if tc.get("own_pool", 0) and backbone_kind == "lcm":
         path = os.path.join(args.run, "generated_pool_lcm.pt")
@@ -897,7 +896,6 @@ def stage_control(args, cfg, backbone_kind):
             loss = loss + tc.get("lambda_pair", 1.0) * l_pair
         l_ident = torch.zeros(())
         if tc.get("ident_batch", 0):
-            lengths = [refs[i].shape[0] for i in range(len(data))]
             l_ident = (identity_loss(cn, backbone, lat, ext, embs, lengths, tc["ident_batch"], sched, w_default,
                                      with_b, rng) if backbone_kind == "lcm" else
                        identity_loss_flow(cn, backbone, lat, ext, embs, lengths, tc["ident_batch"], with_b, rng,
@@ -960,6 +958,13 @@ def phase_consistency(lat, ext, z_hat, phase, lens, phase_ok, cc, k_ch, with_b):
     return l_phase, l_amp
 
 
+def lcm_clean(z_t, eps, sched, t_id):
+    """The LCM student's clean latent at one time step t_id (the boundary-conditioned x0 of lcm_sample)."""
+    a = sched.alphas_cumprod.float()[t_id]
+    c_skip, c_out = lcm_boundary(t_id)
+    return c_out * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z_t
+
+
 def identity_loss(cn, backbone, lat, ext, embs, lengths, k, sched, w, with_b, rng, t_id=799):
     """Identity control must reproduce the uncontrolled motion (issue 10: a user extracts a generated motion's
     phase, edits it and regenerates; with no edit, the controlled motion must be the one they had). For k captions
@@ -974,9 +979,7 @@ def identity_loss(cn, backbone, lat, ext, embs, lengths, k, sched, w, with_b, rn
     z_t = torch.randn(k, n, lat.mean.shape[-1])
     t = torch.full((k,), float(t_id))
     wv = torch.full((k,), w)
-    a = sched.alphas_cumprod.float()[t_id]
-    c_skip, c_out = lcm_boundary(t_id)
-    clean = lambda eps: c_out * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z_t
+    clean = lambda eps: lcm_clean(z_t, eps, sched, t_id)
     with torch.no_grad():
         z_free = clean(backbone(z_t, t, emb, guidance=wv))
         phase = manifold(ext.extract(lat.decode(z_free, n_frames)), with_b)
@@ -1002,8 +1005,6 @@ def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_
     skel = load_skeleton()
     rng = random.Random(seed)
     g = torch.Generator().manual_seed(seed)
-    a = sched.alphas_cumprod.float()[t_id]
-    c_skip, c_out = lcm_boundary(t_id)
     out = {k: [] for k in ("z_T", "emb", "z_free", "p_free", "p_edit", "delta", "edit")}
     tries = 0
     while len(out["z_T"]) < n_items and tries < 4 * n_items:
@@ -1014,8 +1015,8 @@ def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_
         n = lat.vae.tokens_for(n_frames)
         z_t = torch.randn(1, n, lat.mean.shape[-1], generator=g)
         with torch.no_grad():
-            eps = backbone(z_t, torch.tensor([float(t_id)]), emb, guidance=torch.tensor([w]))
-            z_free = c_out * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z_t
+            z_free = lcm_clean(z_t, backbone(z_t, torch.tensor([float(t_id)]), emb, guidance=torch.tensor([w])),
+                               sched, t_id)
             feats = lat.decode(z_free, n_frames)
             params = {k: v[0] for k, v in ext.extract(feats).items()}
         group, kind, value = random_edit(rng)
@@ -1062,10 +1063,8 @@ def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799):
     t = torch.full((2 * k,), float(t_id))
     wv = torch.full((2 * k,), w)
     control = cn.control_embedding(phase, torch.full((2 * k,), n_frames))
-    eps = backbone(z2, t, e2, guidance=wv, residuals=cn(z2, t, e2, control, guidance=wv))
-    a = sched.alphas_cumprod.float()[t_id]
-    c_skip, c_out = lcm_boundary(t_id)
-    z_hat = c_out * (z2 - (1 - a).sqrt() * eps) / a.sqrt() + c_skip * z2
+    z_hat = lcm_clean(z2, backbone(z2, t, e2, guidance=wv, residuals=cn(z2, t, e2, control, guidance=wv)),
+                      sched, t_id)
     l_id = ((z_hat[k:] - z_free) ** 2).mean()
     d_pred = z_hat[:k] - z_hat[k:]
     err = ((d_pred - delta) ** 2).sum((1, 2))

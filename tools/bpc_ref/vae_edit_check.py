@@ -14,18 +14,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 import numpy as np
 import torch
 
 from .augment import JointClip, edit_clip
+from .control_probe import LOCOMOTION, RIGHT_ARM
 from .features import recover_from_ric
 from .models import MotionVAE
 from .skeleton import load_skeleton
 
-GROUPS = {"right_up": ["wave-right-hand", "wave-both-hands", "byebye", "call", "raise-up-right-hand"],
-          "legs": ["walk", "run", "dash", "walk-back", "walk-left", "walk-right"]}
+GROUPS = {"right_up": RIGHT_ARM, "legs": LOCOMOTION}   # the probe's clip selection
 SCALES = (0.5, 0.75, 1.25, 1.5)
 
 
