@@ -1,8 +1,11 @@
 /* examples/generate_edit.c - the edit loop of bpc through the C API:
  *   generate (text, seed) -> extract_phase -> edit (right arm amplitude x 1.5, legs frequency x 0.5,
- *   right arm shift + 0.125 cycle) -> generate again under phase control (same text, same seed).
+ *   right arm shift + 0.125 cycle) -> generate again under phase control (same text, same seed); then the
+ *   kinematic way: the original motion generated again and its right arm's amplitude edited in the motion
+ *   itself (bpc_edit_motion; every other joint stays as generated).
  *
- *   generate_edit [MODEL_DIR] [OUT_PREFIX]     writes OUT_PREFIX.bvh (original) and OUT_PREFIX_edited.bvh
+ *   generate_edit [MODEL_DIR] [OUT_PREFIX]     writes OUT_PREFIX.bvh (original), OUT_PREFIX_edited.bvh (phase
+ *                                              control) and OUT_PREFIX_kinematic.bvh (kinematic edit)
  *
  * Exit status 0 on success; every failure prints bpc_last_error(). */
 #include <stdio.h>
@@ -83,6 +86,17 @@ int main(int argc, char** argv) {
   TRY(bpc_extract_phase(ctx, NULL, 0, 1, &after));
   printf("edited (%s, %s, %s) -> %s; right arm mean A %.4f (commanded x1.5 of %.4f)\n", edits[0], edits[1], edits[2],
          path, mean_amplitude(&after, 1), mean_amplitude(&ph, 1));
+
+  /* 5. The kinematic edit mode: the original motion again (no control), its right arm edited in place. */
+  p.control_phase = NULL;
+  p.edits = NULL;
+  p.n_edits = 0;
+  p.strength = -1.0;
+  TRY(bpc_generate(ctx, &p));
+  TRY(bpc_edit_motion(ctx, edits, 1, NULL, 0));
+  snprintf(path, sizeof path, "%s_kinematic.bvh", prefix);
+  TRY(bpc_write_bvh(ctx, path));
+  printf("kinematic %s -> %s (%d frames, the other joints as generated)\n", edits[0], path, bpc_motion_frames(ctx));
   rc = 0;
 
 done:

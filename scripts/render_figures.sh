@@ -23,10 +23,10 @@ RENDER_TRACE=Hand_L,Hand_R render wave_flow_hands "waves with the right hand (fl
 RENDER_TRACE=Foot_L,Foot_R render walk_flow_feet "walks forward (flow): foot traces" \
   --text "a person walks forward" --frames 120 --seed 7 --sampler flow
 # Edits before / after (the paper's Fig. 4 as joint traces): the edited limb and the opposite one.
-compare() {  # name title joints edit args...
+compare() {  # name title joints edit args...   (EDIT_MODE=control: through the Phase ControlNet)
   local name=$1 title=$2 joints=$3 edit=$4; shift 4
   "$bpc" generate "$@" --json "$tmp/$name.base.json" > /dev/null
-  "$bpc" generate "$@" --edit "$edit" --json "$tmp/$name.json" > /dev/null
+  "$bpc" generate "$@" --edit "$edit" ${EDIT_MODE:+--edit-mode "$EDIT_MODE"} --json "$tmp/$name.json" > /dev/null
   PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.render "$tmp/$name.json" "$out/$name.png" --title "$title" \
     --trace "$joints" --before "$tmp/$name.base.json"
 }
@@ -38,6 +38,13 @@ compare edit_walk_F05 "walks (lcm): legs.F*=0.5, grey = unedited" Foot_L,Foot_R,
   --text "a person walks forward" --frames 120 --seed 7
 compare edit_wave_S025 "waves (lcm): right_arm.S+=0.25, grey = unedited" Hand_R,Hand_L right_arm.S+=0.25 \
   --text "a person waves with the right hand" --frames 120 --seed 7
+compare edit_walk_A15 "walks (lcm): legs.A*=1.5, grey = unedited" Foot_L,Foot_R,Hand_L legs.A*=1.5 \
+  --text "a person walks forward" --frames 120 --seed 7
+# the same two edits through the Phase ControlNet (--edit-mode control), for comparison
+EDIT_MODE=control compare edit_wave_A15_control "waves (lcm): right_arm.A*=1.5 via the ControlNet, grey = unedited" \
+  Hand_R,Hand_L right_arm.A*=1.5 --text "a person waves with the right hand" --frames 120 --seed 7
+EDIT_MODE=control compare edit_walk_F05_control "walks (lcm): legs.F*=0.5 via the ControlNet, grey = unedited" \
+  Foot_L,Foot_R,Hand_L legs.F*=0.5 --text "a person walks forward" --frames 120 --seed 7
 # The previews the bpc program draws itself (bpc generate --preview, bpc phase --plot): the README's strip and plot.
 scripts/previews.sh "${1:-build}"
 rm -rf "$tmp"

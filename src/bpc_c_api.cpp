@@ -332,6 +332,17 @@ bpc_status bpc_phase_manifold(const bpc_model* model, const bpc_phase* params, f
   return bpc_apply_edits(model, params, nullptr, 0, nullptr, 0, nullptr, manifold, capacity);
 }
 
+bpc_status bpc_edit_motion(bpc_context* ctx, const char* const* edits, int n_edits, const bpc_edit* edit_structs,
+                           int n_structs) {
+  BPC_REQUIRE(ctx, "bpc_edit_motion", "ctx");
+  if (!ctx->ctx.has_last()) return set_error(BPC_ERR_NO_MOTION, "bpc_edit_motion: no motion generated yet");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const bpc::Model& m = ctx->ctx.model();
+    ctx->ctx.edit_last(edits_from_c(m, edits, n_edits, edit_structs, n_structs, "bpc_edit_motion"));
+    return BPC_OK;
+  });
+}
+
 bpc_generate_params bpc_generate_default_params(void) {
   bpc_generate_params p;
   std::memset(&p, 0, sizeof p);

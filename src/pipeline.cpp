@@ -1184,6 +1184,13 @@ const Motion& Context::generate(const GenerateParams& p) {
   return impl_->last;
 }
 
+const Motion& Context::edit_last(const std::vector<phase::PhaseEdit>& edits, std::vector<PartEditReport>* report) {
+  BPC_CHECK(impl_->has_last, "edit_last: no motion generated yet in this context");
+  Motion edited = edit_motion(*this, impl_->last, edits, report);
+  impl_->last = std::move(edited);
+  return impl_->last;
+}
+
 void Context::extract_phase(const MatRef& features_norm, phase::PhaseParams& out) {
   const ModelImpl& m = *impl_->model.impl_;
   BPC_CHECK(m.extractor != nullptr, "extract_phase: the model has no phase extractor (component phase_extractor)");

@@ -24,7 +24,7 @@ endfunction()
 bpc_add_test_binary(bpc_core_tests ${BPC_CORE_TEST_SOURCES})
 bpc_add_test_binary(bpc_nn_tests ${BPC_NN_TEST_SOURCES})
 bpc_add_test_binary(bpc_pipeline_tests test_phase.cpp test_sampler.cpp test_skeleton.cpp test_response.cpp
-  test_render.cpp)
+  test_render.cpp test_part_edit.cpp)
 bpc_add_test_binary(bpc_model_tests test_models.cpp)
 bpc_add_test_binary(bpc_thread_tests test_threads.cpp)  # the tsan preset's test (CMakePresets.json)
 
@@ -46,6 +46,7 @@ endif()
 include(test_cli.cmake)  # issue #3: bpc_api_tests (test_pipeline.cpp), c_api (test_c_api.c), cli_* (the bpc program)
 include(test_authoring.cmake)  # issue 14: word map, long motions, text timelines (shipped model)
 include(test_batch.cmake)  # issue #5: bpc batch (cli_batch, cli_batch_usage)
+include(test_edit_mode.cmake)  # kinematic edits: generate --edit-mode, batch edit_mode (cli_edit_mode_*, cli_kinematic_round_trip)
 include(test_gltf.cmake)  # issue #13: glTF / GLB / metres BVH, the Khronos validator, Blender import
 include(test_packaging.cmake)  # issue #13: install + consumers (packaging_install), shared_exports, c_header_strict
 include(test_response.cmake)  # issue #10: bpc response (cli_response, cli_response_shipped, cli_response_*)

@@ -14,7 +14,7 @@ if(CMAKE_SCRIPT_MODE_FILE)
  "jobs": [
   {"text": "a person walks forward", "seed": 7, "out": "ref.npy"},
   {"text": "a person walks forward", "seed": 7, "control": "ref.npy", "edits": ["right_arm.A*=1.5", "legs.F*=0.5"],
-   "strength": 1.0, "out": "edited.npy", "phase_out": true},
+   "edit_mode": "control", "strength": 1.0, "out": "edited.npy", "phase_out": true},
   {"text": "a person waves", "edits": ["tail.A*=2"], "out": "bad.npy"}
  ]}
 ]=])

@@ -144,6 +144,45 @@ int main(void) {
   CHECK(n_ref == frames); /* a T-frame BVH reads back as T rows: control round trips keep their length */
   EXPECT_STATUS(bpc_load_bvh_features(model, "/nonexistent.bvh", NULL, 0, &n_ref), BPC_ERR_IO, "nonexistent.bvh");
 
+  /* Kinematic edits of the last motion: same frames, the right arm's rotations (joints 9-12 of skeleton.json's
+   * right_up) change, every other joint's stay exactly; a refused edit leaves the motion as it was. */
+  {
+    const size_t nr = (size_t)frames * 21 * 4;
+    float* r1 = (float*)malloc(sizeof(float) * nr);
+    float* r2 = (float*)malloc(sizeof(float) * nr);
+    float* r3 = (float*)malloc(sizeof(float) * nr);
+    const char* kin[1];
+    bpc_context* fresh = NULL;
+    size_t i;
+    int arm_changed = 0, others_changed = 0;
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_ROTATIONS, r1, nr), BPC_OK, NULL);
+    kin[0] = "right_arm.A*=2";
+    EXPECT_STATUS(bpc_edit_motion(ctx, kin, 1, NULL, 0), BPC_OK, NULL);
+    CHECK(bpc_motion_frames(ctx) == frames);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_ROTATIONS, r2, nr), BPC_OK, NULL);
+    for (i = 0; i < nr; ++i) {
+      const int joint = (int)((i / 4) % 21);
+      if (joint >= 9 && joint <= 12)
+        arm_changed |= fabsf(r2[i] - r1[i]) > 1e-4f;
+      else
+        others_changed |= r2[i] != r1[i];
+    }
+    CHECK(arm_changed && !others_changed);
+    kin[0] = "right_arm.A.0*=2";
+    EXPECT_STATUS(bpc_edit_motion(ctx, kin, 1, NULL, 0), BPC_ERR_INVALID_ARGUMENT, "phase-channel edits");
+    kin[0] = "right_arm.A*=2@0:500";
+    EXPECT_STATUS(bpc_edit_motion(ctx, kin, 1, NULL, 0), BPC_ERR_INVALID_ARGUMENT, "outside the clip");
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_ROTATIONS, r3, nr), BPC_OK, NULL);
+    CHECK(memcmp(r2, r3, sizeof(float) * nr) == 0);
+    EXPECT_STATUS(bpc_edit_motion(NULL, kin, 1, NULL, 0), BPC_ERR_INVALID_ARGUMENT, "ctx is NULL");
+    EXPECT_STATUS(bpc_context_create(model, &fresh), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_edit_motion(fresh, kin, 1, NULL, 0), BPC_ERR_NO_MOTION, "no motion generated yet");
+    bpc_context_free(fresh);
+    free(r1);
+    free(r2);
+    free(r3);
+  }
+
   /* Bad inputs. */
   p = bpc_generate_default_params();
   EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "neither text nor text_embedding");

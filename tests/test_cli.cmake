@@ -54,7 +54,7 @@ if(CMAKE_SCRIPT_MODE_FILE)
   endif()
 else()
   # ---- GoogleTest: the pipeline ----
-  bpc_add_test_binary(bpc_api_tests test_pipeline.cpp test_shipped.cpp)
+  bpc_add_test_binary(bpc_api_tests test_pipeline.cpp test_shipped.cpp test_part_edits_shipped.cpp)
 
   # ---- the C API from C ----
   # bpc_add_c99_test(test target source workdir): a C99 test program (-Wall -Wextra -pedantic -Werror) run by ctest
@@ -95,10 +95,10 @@ else()
   bpc_cli_test(generate_flow 0 "generated 12 frames \\(flow, 4 steps"
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--json|${_o}/flow.json" -DEXISTS=${_o}/flow.json)
   bpc_cli_test(generate_control 0 "phase control"
-    "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--edit|right_arm.A*=1.5|--edit|legs.F*=0.5|--edit|right_arm.S+=0.125|--strength|1|--out|${_o}/edited.bvh"
+    "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--edit|right_arm.A*=1.5|--edit|legs.F*=0.5|--edit|right_arm.S+=0.125|--edit-mode|control|--strength|1|--out|${_o}/edited.bvh"
     -DUNCHANGED=${_ref} -DEXISTS=${_o}/edited.bvh)
   bpc_cli_test(generate_edit_own_phase 0 "generated 16 frames .*phase control"
-    "generate|--model|${_m}|--text|${_t}|--frames|16|--edit|right_arm.A*=1.5|--out|${_o}/own.bvh")
+    "generate|--model|${_m}|--text|${_t}|--frames|16|--edit|right_arm.A*=1.5|--edit-mode|control|--out|${_o}/own.bvh")
   bpc_cli_test(generate_unknown_word 0 "warning: unknown words ignored as <unk>: moonwalks"
     "generate|--model|${_m}|--text|a person moonwalks|--frames|8|--out|${_o}/moon.bvh")
   bpc_cli_test(phase 0 "right_up +0" "phase|${_ref}|--model|${_m}")
@@ -126,7 +126,7 @@ else()
   bpc_cli_test(bad_edit 1 "A and F are scaled"
     "generate|--model|${_m}|--text|${_t}|--frames|8|--edit|right_arm.A+=2|--out|${_o}/x.bvh")
   bpc_cli_test(edit_b 1 "does not carry B"
-    "generate|--model|${_m}|--text|${_t}|--frames|8|--edit|right_arm.B+=0.1|--out|${_o}/x.bvh")
+    "generate|--model|${_m}|--text|${_t}|--frames|8|--edit|right_arm.B+=0.1|--edit-mode|control|--out|${_o}/x.bvh")
   bpc_cli_test(missing_control 1 "control BVH '/nonexistent/ref.bvh' not found"
     "generate|--model|${_m}|--text|${_t}|--control|/nonexistent/ref.bvh|--out|${_o}/x.bvh")
   bpc_cli_test(malformed_bvh 1 "bad\\.bvh:[0-9]+: "
@@ -152,9 +152,10 @@ else()
     "generate|--model|/nonexistent/model|--text|${_t}|--frames|8|--out|${_o}/x.bvh")
   bpc_cli_test(phase_missing_file 1 "BVH file '/nonexistent.bvh' not found" "phase|/nonexistent.bvh|--model|${_m}")
   bpc_cli_test(phase_no_file 2 "phase needs exactly one BVH file" "phase|--model|${_m}")
-  # issue 10: five extract -> edit -> regenerate rounds keep the frame count (tests/test_roundtrip.cmake)
+  # issue 10: five extract -> edit -> regenerate rounds keep the frame count (tests/test_roundtrip.cmake; the
+  # kinematic edit mode's rounds: cli_kinematic_round_trip, tests/test_edit_mode.cmake)
   add_test(NAME cli_control_round_trip COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:bpc_cli> -DMODEL=${_m}
-           -DWORK=${_o}/roundtrip -DFRAMES=24 -P ${CMAKE_CURRENT_SOURCE_DIR}/test_roundtrip.cmake)
+           -DWORK=${_o}/roundtrip -DFRAMES=24 -DEDIT_MODE=control -P ${CMAKE_CURRENT_SOURCE_DIR}/test_roundtrip.cmake)
   set_tests_properties(cli_control_round_trip PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
   if(NOT EXISTS ${PROJECT_SOURCE_DIR}/data/model)
     bpc_cli_test(no_default_model 1 "no default model: none of the default model directories .*data/model" "inspect"

@@ -97,8 +97,11 @@ bpc_cli_test(render_help 0 "usage: bpc render MOTION.bvh --out STRIP.png\\|STRIP
 bpc_cli_test(phase_plot 0 "plotted A, F, S of 5 parts x [0-9]+ channels"
   "phase|${_ref}|--model|${_m}|--plot|${_o}/phase.svg" -DEXISTS=${_o}/phase.svg)
 bpc_cli_test(generate_preview 0 "generated 16 frames .*phase control.* -> .*preview.png"
-  "generate|--model|${_m}|--text|${_t}|--frames|16|--edit|right_arm.A*=1.5|--preview|${_o}/preview.png"
+  "generate|--model|${_m}|--text|${_t}|--frames|16|--edit|right_arm.A*=1.5|--edit-mode|control|--preview|${_o}/preview.png"
   -DEXISTS=${_o}/preview.png)
+bpc_cli_test(generate_preview_kinematic 0 "gain 1\\.5.*\ngenerated 16 frames \\(lcm, 1 step, seed 0\\) -> .*preview_kinematic.png"
+  "generate|--model|${_m}|--text|${_t}|--frames|16|--edit|right_arm.A*=1.5|--preview|${_o}/preview_kinematic.png"
+  -DEXISTS=${_o}/preview_kinematic.png)
 bpc_cli_test(generate_preview_control 0 "-> .*preview_control.svg"
   "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--edit|legs.F*=0.5|--out|${_o}/pc.bvh|--preview|${_o}/preview_control.svg"
   -DEXISTS=${_o}/preview_control.svg)

@@ -222,6 +222,16 @@ BPC_API bpc_generate_params bpc_generate_default_params(void);
 /* Generates a motion into the context (replacing its last motion). */
 BPC_API bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params);
 
+/* Kinematic edits of the context's last motion (bpc::edit_motion, docs/pipeline.md "Edit modes"): each edit
+ * (strings first, then structs, in order; A, F and S on whole parts, no channel) changes the named parts' joint
+ * rotations in the motion itself (A: scaled about their mean, F: retimed, S: shifted by cycles of the part's
+ * dominant frequency); every other joint keeps its rotation and the motion its frame count. The last motion is
+ * replaced only when every edit succeeds. BPC_ERR_NO_MOTION before a generation; an edit that cannot apply
+ * (channel or B edit, frame range outside the motion, a part that does not oscillate for S, ...):
+ * BPC_ERR_INVALID_ARGUMENT with the reason in bpc_last_error(). */
+BPC_API bpc_status bpc_edit_motion(bpc_context* ctx, const char* const* edits, int n_edits, const bpc_edit* edit_structs,
+                                   int n_structs);
+
 /* Text embedding of `text` into out[text_dim]. */
 BPC_API bpc_status bpc_embed(bpc_context* ctx, const char* text, float* out, size_t capacity);
 

@@ -166,6 +166,20 @@ struct Motion {
   int n_frames() const { return static_cast<int>(features.rows()); }
 };
 
+/// What one kinematic edit did (edit_motion's report), in edit order. Measured on the motion before and after
+/// that edit (phase/response.hpp).
+struct PartEditReport {
+  std::string edit;       ///< the edit (phase::PhaseEdit::to_string)
+  double applied = 1;     ///< A: the gain on the rotations' deviation; F: the clock rate; S: the shift in frames
+  double part_hz = 0;     ///< the edited parts' model-free dominant frequency before the edit (Hz; 0 = none)
+  /// Model-free response of the edited parts (joint positions): A: part_amplitude ratio; F: dominant-frequency
+  /// ratio; S: response_lag in cycles. NaN where undefined (a motionless part).
+  double model_free = 0;
+  /// The phase extractor's response of the edited parts (re-extracted): A: mean-A ratio; F: phase advance-rate
+  /// ratio; S: mean phase shift in cycles. NaN without a phase extractor.
+  double extractor = 0;
+};
+
 /// How a model reads a text (Model::read_text): the words as the text encoder sees them, the words it mapped
 /// through the model's word map (word_map.json: WordNet synonyms, hypernyms and inflections of vocabulary
 /// words, tools/bpc_ref/wordmap.py) and the words that stay unknown (encoded as <unk>).
@@ -323,6 +337,10 @@ class Context {
   const Motion& last() const;
   bool has_last() const;
 
+  /// edit_motion on the last generated motion, which it replaces (with its kinematics) when every edit
+  /// succeeded; on an error the last motion stays as it was.
+  const Motion& edit_last(const std::vector<phase::PhaseEdit>& edits, std::vector<PartEditReport>* report = nullptr);
+
   /// Phase parameters of normalised features [T, D] (T >= 1). Throws without a phase extractor or for
   /// non-finite features.
   phase::PhaseParams extract_phase(const MatRef& features_norm);
@@ -333,6 +351,19 @@ class Context {
  private:
   std::unique_ptr<detail::ContextImpl> impl_;
 };
+
+/// Kinematic phase edits (include/bpc/skeleton/part_edit.hpp): each edit of `edits`, in order, changes the
+/// named parts' joint rotations in `motion` itself (A x s: their deviation from the mean rotation scaled by s;
+/// F x f: retimed by f; S + d: shifted by d cycles of the part's model-free dominant frequency) and leaves every
+/// other joint's rotation exactly as it was; the result has the same frames. Both legs edited: the root's
+/// travel follows them. The paper's alternative, regenerating under the edited phase with the Phase ControlNet
+/// (GenerateParams::control), re-synthesises the whole body but follows edits weakly with the shipped model
+/// (docs/pipeline.md, "Edit modes"). Throws bpc::Error naming the edit for a channel edit ('right_arm.A.0*=2': kinematic
+/// edits move whole parts), a B edit, a frame range outside the motion, an unknown part, a scale outside
+/// [0, kMaxEditScale], an S edit of a part that does not oscillate, and for a motion with fewer than 2 frames or
+/// non-finite features.
+Motion edit_motion(Context& ctx, const Motion& motion, const std::vector<phase::PhaseEdit>& edits,
+                   std::vector<PartEditReport>* report = nullptr);
 
 /// The parts of a text joined by the word "then", as a text timeline's texts: "a person walks forward and then
 /// waves" -> {"a person walks forward", "waves"}. Each part is its words (tokenize: lower-case a-z) joined by

@@ -56,13 +56,16 @@ def run(args):
             # the unedited motion goes through the ControlNet too (an identity edit), so that the ratio is the
             # edit's effect and not the control's; --no-control-base compares with the uncontrolled motion
             base_edits = [] if args.no_control_base else ["all.A*=1"]
-            generate(args.bpc, args.text, args.frames, seed, args.sampler, base_edits, base)
-            generate(args.bpc, args.text, args.frames, seed, args.sampler, args.edit, edit)
+            generate(args.bpc, args.text, args.frames, seed, args.sampler, base_edits, base,
+                     ("--edit-mode", args.edit_mode) if base_edits else ())
+            generate(args.bpc, args.text, args.frames, seed, args.sampler, args.edit, edit,
+                     ("--edit-mode", args.edit_mode))
             mb, me = measure_bvh(base), measure_bvh(edit)
             rows.append((mb, me))
     keys = list(rows[0][0])
-    lines = ["`bpc generate --text \"%s\" --frames %d --sampler %s %s`, seeds %s; unedited = %s; medians over "
-             "seeds" % (args.text, args.frames, args.sampler, " ".join("--edit " + e for e in args.edit),
+    lines = ["`bpc generate --text \"%s\" --frames %d --sampler %s %s --edit-mode %s`, seeds %s; unedited = %s; "
+             "medians over seeds" % (args.text, args.frames, args.sampler, " ".join("--edit " + e for e in args.edit),
+                                     args.edit_mode,
                         args.seeds, "no control" if args.no_control_base else "the identity edit"), "",
              "| measure | unedited | edited | ratio |", "|---|---|---|---|"]
     for k in keys:
@@ -86,6 +89,8 @@ def main(argv=None):
     ap.add_argument("--seeds", default="1-8", help="a-b or a,b,c")
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--sampler", default="lcm")
+    ap.add_argument("--edit-mode", default="kinematic", choices=["kinematic", "control"],
+                    help="as bpc generate --edit-mode (default kinematic)")
     ap.add_argument("--no-control-base", action="store_true",
                     help="compare with the uncontrolled motion instead of the identity edit")
     ap.add_argument("--out", default=None)

@@ -55,8 +55,13 @@ FIG_CONTENTS = {
 }
 FIG_MIN_FRAMES = 48          # >= 2.4 s, so that the dominant frequency is resolved (f_min = fps / T)
 TABLE2_EDITS = [("A", "*=1.5"), ("F", "*=1.5"), ("S", "+=0.5")]
+# How an edit reaches the motion (bpc batch "edit_mode"): the Phase ControlNet regenerates under the edited phase
+# (the paper's way), or the generated motion's part is edited in joint space (bpc::edit_motion).
+EDIT_MODES = ["control", "kinematic"]
 TABLE2_PARTS = [("global", "all"), ("LL", "left_low"), ("RU", "right_up")]
 LOCALITY_EDITS = [("A x 0.5", "A", 0.5), ("A x 1.5", "A", 1.5), ("F x 1.5", "F", 1.5), ("S + 0.5", "S", 0.5)]
+END_EFFECTOR = {"left_up": "Hand_L", "right_up": "Hand_R", "left_low": "Foot_L", "right_low": "Foot_R", "trunk": "Head"}
+LAG_SHIFT = 0.25             # the S edit whose realised shift is measured (cross-correlation lag, cycles)
 METRIC_KEYS = ["r_precision_top1", "r_precision_top2", "r_precision_top3", "fid", "mm_dist", "diversity",
                "multimodality"]
 
@@ -303,14 +308,15 @@ class Results:
         base = self.rows1["lcm_control"]
         rows = [("Base (LCM + control, no scaling)", base["res"], "-", "-")]
         self.walls.setdefault("Table 2: evaluate", 0.0)
-        for attr, op in TABLE2_EDITS:
+        for mode in EDIT_MODES:
+          for attr, op in TABLE2_EDITS:
             for tag, part in TABLE2_PARTS:
                 edit = f"{part}.{attr}{op}"
 
-                def f(i, cap, seed, edit=edit):
+                def f(i, cap, seed, edit=edit, mode=mode):
                     return {"text": cap, "frames": self.frames[i], "seed": seed, "sampler": "lcm",
-                            "control": self.ref_path[i], "edits": [edit]}
-                name = f"t2_{attr}_{tag}"
+                            "control": self.ref_path[i], "edits": [edit], "edit_mode": mode}
+                name = f"t2_{attr}_{tag}" + ("_kinematic" if mode == "kinematic" else "")
                 r = self.gen_row(name, f, self.a.gen_sets, False, "Table 2")
                 # response of the edited part(s): model-free measure, edited vs base set 0 (same text and seed)
                 resp = "-"
@@ -324,13 +330,16 @@ class Results:
                         if not (os.path.exists(pe) and os.path.exists(pb)):
                             continue
                         e, b = np.load(pe), np.load(pb)
+                        if mode == "kinematic":  # what the BVH shows: FK of the rotations (not the edited features)
+                            e, b = fk_positions(e, self.skel), fk_positions(b, self.skel)
                         for p in parts:
                             ratios.append(CM.response_ratio(e, b, p, meas, self.skel, relative_to_root=(attr == "A")))
                     ratios = np.asarray(ratios)
                     ratios = ratios[np.isfinite(ratios)]
                     resp = f"{np.median(ratios):.2f} (median; mean {ratios.mean():.2f})" if len(ratios) else "-"
                 self.walls["Table 2: evaluate"] += time.time() - t_resp
-                rows.append((f"{attr}-{tag} ({edit})", r["res"], f"{r['ms']:.1f}", resp))
+                label = f"{attr}-{tag} ({edit})" + (", kinematic" if mode == "kinematic" else "")
+                rows.append((label, r["res"], f"{r['ms']:.1f}", resp))
                 self.cleanup(r["dir"])
         self.cleanup(base["dir"])
         self.table2_rows = rows
@@ -356,9 +365,9 @@ class Results:
         self.fig_sel, self.fig_desc = sel, desc
         self.fig_n = {}
 
-    def fig3(self, sampler: str, n_clips: int):
+    def fig3(self, sampler: str, n_clips: int, mode: str = "control"):
         """Jobs: per part, clip, seed: reference (scale 1, no edit), A and F at every other scale, S + 0.5.
-        The first n_clips clips of each part's selection."""
+        The first n_clips clips of each part's selection. mode: the edit mode (EDIT_MODES)."""
         caps = caption_draw(self.clips, 0)
         jobs, meta = [], []
         self.fig_n[sampler] = n_clips
@@ -366,26 +375,29 @@ class Results:
             for i in self.fig_sel[p][:n_clips]:
                 for sd in range(self.a.fig_seeds):
                     base = {"text": caps[i], "frames": self.frames[i], "seed": i + 7919 * sd, "sampler": sampler,
-                            "control": self.ref_path[i], "phase_out": True}
+                            "control": self.ref_path[i], "phase_out": True, "edit_mode": mode}
                     variants = [("ref", 1.0, [])]
                     for attr in ("A", "F"):
                         variants += [(attr, x, [f"{p}.{attr}*={x:g}"]) for x in SCALES if x != 1.0]
                     variants.append(("S", 0.5, [f"{p}.S+=0.5"]))
+                    variants.append(("S", LAG_SHIFT, [f"{p}.S+={LAG_SHIFT:g}"]))
                     for kind, x, edits in variants:
                         j = dict(base, edits=edits, out=f"{p}_{i:04d}_s{sd}_{kind}{x:g}.npy")
                         jobs.append(j)
                         meta.append((p, i, sd, kind, x))
-        name = f"fig3_{sampler}"
+        name = f"fig3_{sampler}" + ("_kinematic" if mode == "kinematic" else "")
         out_dir = os.path.join(self.work, "gen", name)
-        with self.timed(f"Fig. 3 + locality, {sampler.upper()}: generate (C++ bpc batch)"):
+        what = fig_label(name[len("fig3_"):])
+        with self.timed(f"Fig. 3 + locality, {what}: generate (C++ bpc batch)"):
             r = self.batch.run(name, jobs, out_dir)
         if r["failed"]:
             self.notes.append(f"Fig. 3 ({sampler}): {len(r['failed'])} of {len(jobs)} generations failed "
                               f"(first: {r['failed'][0]['error']}).")
-        with self.timed(f"Fig. 3 + locality, {sampler.upper()}: measure"):
-            res = self.measure_fig3(out_dir, jobs, meta)
-        with self.timed(f"Fig. 3 + locality, {sampler.upper()}: PyTorch cross-check"):
-            res["xcheck"] = self.crosscheck(out_dir, jobs, meta, sampler)
+        with self.timed(f"Fig. 3 + locality, {what}: measure"):
+            res = self.measure_fig3(out_dir, jobs, meta, fk=(mode == "kinematic"))
+        if mode == "control":
+            with self.timed(f"Fig. 3 + locality, {what}: PyTorch cross-check"):
+                res["xcheck"] = self.crosscheck(out_dir, jobs, meta, sampler)
         self.cleanup(out_dir)
         return res
 
@@ -427,16 +439,18 @@ class Results:
                     break
         return out
 
-    def measure_fig3(self, out_dir, jobs, meta):
+    def measure_fig3(self, out_dir, jobs, meta, fk=False):
+        """fk: the model-free measures on the joint positions that the BVH shows (FK of the output's rotations,
+        features.fk) instead of the output's velocity features (which a kinematic edit computes itself)."""
         pidx = {p: k for k, p in enumerate(PARTS)}
-        cache = {}
 
         def load(j):
             f = os.path.join(out_dir, j["out"])
             if not os.path.exists(f):
                 return None
             ph = np.load(f[:-4] + "_phase.npz")
-            return np.load(f), {k: ph[k] for k in "AFS"}
+            feats = np.load(f)
+            return (fk_positions(feats, self.skel) if fk else feats), {k: ph[k] for k in "AFS"}
 
         refs = {}
         for j, (p, i, sd, kind, x) in zip(jobs, meta):
@@ -444,6 +458,7 @@ class Results:
                 refs[(p, i, sd)] = load(j)
         recs = defaultdict(list)    # (measure, method, part) -> records
         loc = defaultdict(list)     # (part, edit label) -> [(changes dict, locality)]
+        lags = defaultdict(list)    # part -> realised shift (cycles) of S + LAG_SHIFT, per case and seed
         for j, (p, i, sd, kind, x) in zip(jobs, meta):
             ref = refs.get((p, i, sd))
             if ref is None:
@@ -465,6 +480,10 @@ class Results:
                 mf = CM.response_ratio(feat, rfeat, p, meas, self.skel, relative_to_root=(kd == "A"))
                 recs[(meas, "extractor", p)].append({"case": i, "scale": x, "ratio": ext})
                 recs[(meas, "model-free", p)].append({"case": i, "scale": x, "ratio": mf})
+            if kind == "S" and abs(x - LAG_SHIFT) < 1e-9:
+                lag = self.shift_cycles(feat, rfeat, p, fk)
+                if np.isfinite(lag):
+                    lags[p].append(lag)
             for label, kd, xv in LOCALITY_EDITS:
                 if kind == kd and abs(x - xv) < 1e-9:
                     ch = CM.part_changes(feat, rfeat, self.skel, relative_to_root=True)
@@ -477,7 +496,26 @@ class Results:
                 if sd == 0 and r0 is not None and r1 is not None:
                     seed_ch.append(CM.part_changes(r1[0], r0[0], self.skel, relative_to_root=True))
         curves = {key: CM.aggregate_response(v) for key, v in recs.items()}
-        return {"curves": curves, "loc": loc, "seed": seed_ch}
+        return {"curves": curves, "loc": loc, "seed": seed_ch, "lag": lags}
+
+    def shift_cycles(self, edited, unedited, part, positions: bool) -> float:
+        """Realised shift of an S edit (cycles, positive = the edited part runs ahead): the cross-correlation lag
+        of the part's root-relative joint positions (control_probe._lag_cycles, within +-0.6 cycles), in cycles of
+        the unedited part's end effector's dominant frequency (realism.oscillation). Inputs: features, or positions
+        when `positions`."""
+        from .control_probe import _lag_cycles
+        from .features import recover_from_ric
+        from .realism import oscillation
+        pe = edited if positions else recover_from_ric(np.asarray(edited, dtype=np.float64))
+        pu = unedited if positions else recover_from_ric(np.asarray(unedited, dtype=np.float64))
+        # one cycle of the part: the dominant frequency of its end effector's root-relative position (a
+        # velocity spectrum of all its joints can peak at a harmonic: a walk's foot velocity at twice the stride)
+        end = self.skel.names.index(END_EFFECTOR[part])
+        hz = oscillation(pu[:, end] - pu[:, 0], self.skel.fps)[1]
+        if not (hz and np.isfinite(hz)):
+            return float("nan")
+        joints = self.skel.part(part)
+        return _lag_cycles(pe[:, joints] - pe[:, :1], pu[:, joints] - pu[:, :1], hz, self.skel.fps)
 
     # ---- report ----
     def plot(self, figs: Dict[str, dict]):
@@ -513,7 +551,7 @@ class Results:
                     if method == "model-free":
                         what = ("model-free: root-relative RMS joint speed" if meas == "amplitude"
                                 else "model-free: dominant velocity frequency")
-                    ax.set_title(f"{smp.upper()} + control, {what}", fontsize=9)
+                    ax.set_title(f"{fig_label(smp)}, {what}", fontsize=9)
                     if r == 0 and c == 0:
                         ax.legend(fontsize=7, loc="upper left")
             fig.tight_layout()
@@ -598,11 +636,15 @@ class Results:
         # Table 2
         if self.table2_rows:
             L += ["## Table 2 analogue: quality under phase edits (LCM + control)", "",
-                  "Edits on the real clip's phase before it controls the generation: A x 1.5, F x 1.5, S + 0.5 "
+                  "Control-mode rows: edits on the real clip's phase before it controls the generation: A x 1.5, F x 1.5, S + 0.5 "
                   "(cycles) on all parts (`all`), the left leg (`left_low`, LL) and the right arm (`right_up`, "
                   "RU); same texts and seeds as the Base row. `response`: the edited part's model-free measure, "
                   "edited / Base (same clip, text and seed; set 0), median and mean over clips (x parts for "
-                  "global): root-relative amplitude for A, dominant frequency for F; commanded 1.5.", "",
+                  "global): root-relative amplitude for A, dominant frequency for F; commanded 1.5. Rows marked "
+                  "`kinematic`: the same edit applied to the generated motion's joints instead (`bpc batch` "
+                  "`edit_mode: kinematic`, `bpc::edit_motion`; the control is the unedited real phase), its "
+                  "response measured on the joint positions of forward kinematics of the output rotations "
+                  "(what the BVH shows).", "",
                   "| method | R@1 ↑ | R@2 ↑ | R@3 ↑ | FID ↓ | MM Dist ↓ | Diversity → | ms/gen | response |",
                   "|---|---|---|---|---|---|---|---|---|"]
             L += [row_md(n, r, [ms, resp], METRIC_KEYS[:6]) for n, r, ms, resp in self.table2_rows]
@@ -627,7 +669,11 @@ class Results:
                   "`control_metrics` on the output features: amplitude = RMS joint speed of the part **relative "
                   "to the root** (`relative_to_root=True`, so locomotion does not swamp the limb motion), "
                   "frequency = dominant frequency of the part's joint velocities (not root-relative; the "
-                  "detrend removes a constant translation).", "",
+                  "detrend removes a constant translation). **LCM + kinematic edits**: the same cases with the "
+                  "edit applied to the generated motion's joints (`edit_mode: kinematic`, the CLI's default; the "
+                  "control is the unedited real phase), and the model-free measures computed on joint positions "
+                  "from forward kinematics of the output's rotations (`results.fk_positions`, the Python "
+                  "reference's FK: what the BVH shows), not on the velocity features that the edit writes.", "",
                   "Clip selection (content: clips, min / median root-relative amplitude of the part in m/s):", ""]
             for p in PARTS:
                 d = self.fig_desc[p]
@@ -635,7 +681,7 @@ class Results:
             L += [""]
             for smp, fr in figs.items():
                 for meas in ("amplitude", "frequency"):
-                    L += [f"**{smp.upper()} + control, {meas}** (mean ± std over cases; commanded scale in the "
+                    L += [f"**{fig_label(smp)}, {meas}** (mean ± std over cases; commanded scale in the "
                           "header)", "", "| part | measure | " + " | ".join(f"{x:g}" for x in SCALES) +
                           " | slope 0.5-1.5 |", "|---|---|" + "---|" * (len(SCALES) + 1)]
                     for p in PARTS:
@@ -653,8 +699,21 @@ class Results:
             for smp, fr in figs.items():
                 for meas in ("amplitude", "frequency"):
                     for method in ("extractor", "model-free"):
-                        L += [f"| {smp.upper()} | {meas} | {method} | " + " | ".join(
+                        L += [f"| {fig_label(smp)} | {meas} | {method} | " + " | ".join(
                             f"{slope(fr['curves'].get((meas, method, p), {})):.2f}" for p in PARTS) + " |"]
+            L += [""]
+            L += [f"**Shift**: S + {LAG_SHIFT:g} cycles on each part, same cases; realised shift = cross-correlation "
+                  "lag of the part's root-relative joint positions against the unedited output, in cycles of the "
+                  "unedited part's end effector's dominant frequency (`results.shift_cycles`; positive = ahead), mean ± std "
+                  "over cases and seeds (commanded "
+                  f"{LAG_SHIFT:g}; the paper's claim: the part moves that much earlier):", "",
+                  "| backbone | " + " | ".join(PART_LABEL[p] for p in PARTS) + " |", "|---|" + "---|" * len(PARTS)]
+            for smp, fr in figs.items():
+                cells = []
+                for p in PARTS:
+                    v = np.asarray(fr.get("lag", {}).get(p, []))
+                    cells.append(f"{v.mean():.2f} ± {v.std():.2f} (n {len(v)})" if len(v) else "-")
+                L += [f"| {fig_label(smp)} | " + " | ".join(cells) + " |"]
             L += [""]
             xs = [(smp, r) for smp, fr in figs.items() for r in fr.get("xcheck", [])]
             if xs:
@@ -676,7 +735,7 @@ class Results:
                   "(`control_metrics.locality`, per case, then mean; 0 = perfectly local, 1 = everything "
                   "changed as much as the edited part). Last rows: a new seed without any edit, for scale.", ""]
             for smp, fr in figs.items():
-                L += [f"**{smp.upper()} + control**", "",
+                L += [f"**{fig_label(smp)}**", "",
                       "| edited part | edit | " + " | ".join(PART_LABEL[p] for p in PARTS) + " | locality |",
                       "|---|---|" + "---|" * (len(PARTS) + 1)]
                 for p in PARTS:
@@ -739,11 +798,14 @@ class Results:
         if self.table2_rows:
             base = self.table2_rows[0][1]
             bf, br = base["fid"], base["r_precision_top3"]
-            worse = [f"{n.split(' ')[0]} (FID {r['fid'][0]:.2f})" for n, r, _, _ in self.table2_rows[1:]
+
+            def short(n):  # "A-global (all.A*=1.5), kinematic" -> "A-global kinematic"
+                return n.split(" ")[0] + (" kinematic" if n.endswith(", kinematic") else "")
+            worse = [f"{short(n)} (FID {r['fid'][0]:.2f})" for n, r, _, _ in self.table2_rows[1:]
                      if r["fid"][0] - r["fid"][1] > bf[0] + bf[1]]
-            better = [f"{n.split(' ')[0]} (FID {r['fid'][0]:.2f})" for n, r, _, _ in self.table2_rows[1:]
+            better = [f"{short(n)} (FID {r['fid'][0]:.2f})" for n, r, _, _ in self.table2_rows[1:]
                       if r["fid"][0] + r["fid"][1] < bf[0] - bf[1]]
-            rworse = [f"{n.split(' ')[0]} ({r['r_precision_top3'][0]:.3f})" for n, r, _, _ in self.table2_rows[1:]
+            rworse = [f"{short(n)} ({r['r_precision_top3'][0]:.3f})" for n, r, _, _ in self.table2_rows[1:]
                       if r["r_precision_top3"][0] + r["r_precision_top3"][1] < br[0] - br[1]]
             line = (f"Table 2 (paper: edited rows stay close to the base): base FID {bf[0]:.2f} ± {bf[1]:.2f}, "
                     f"R@3 {br[0]:.3f}. ")
@@ -753,6 +815,11 @@ class Results:
                 line += f"Significantly better: {', '.join(better)}. "
             line += (f"**R@3 significantly lower: {', '.join(rworse)}.**" if rworse else
                      "No edit lowers R@3 significantly.")
+            ratios = [(r["fid"][0] / bf[0], short(n)) for n, r, _, _ in self.table2_rows[1:] if bf[0] > 0]
+            if ratios:
+                top = max(ratios)
+                line += (f" Edited FID / base FID: at most {top[0]:.2f} ({top[1]}); "
+                         f"{sum(x <= 1.5 for x, _ in ratios)} of {len(ratios)} rows within 1.5x.")
             out.append(line)
         flat, good, n = defaultdict(list), 0, 0
         for smp, fr in figs.items():
@@ -762,7 +829,7 @@ class Results:
                         sl = slope(fr["curves"].get((meas, method, p), {}))
                         n += 1
                         if np.isfinite(sl) and sl < 0.5:
-                            flat[f"{smp.upper()} {meas} ({method})"].append(f"{PART_LABEL[p]} {sl:.2f}")
+                            flat[f"{fig_label(smp)} {meas} ({method})"].append(f"{PART_LABEL[p]} {sl:.2f}")
                         elif np.isfinite(sl) and 0.75 <= sl <= 1.3:
                             good += 1
         for smp, fr in figs.items():
@@ -775,7 +842,7 @@ class Results:
                     rel.append(np.mean([c[p] for c, _ in v]) / seed[p])
             if rel:
                 med = float(np.median(rel))
-                line = (f"{smp.upper()} edit sensitivity: an edit of one part changes that part's velocity by "
+                line = (f"{fig_label(smp)} edit sensitivity: an edit of one part changes that part's velocity by "
                         f"{100 * med:.2g} % (median over parts and edits) of what a new seed changes.")
                 if med < 0.05:
                     line += (" **The edits barely reach the output: the Phase ControlNet of this model responds "
@@ -793,7 +860,7 @@ class Results:
                 continue
             bad = [f"{PART_LABEL[p]} {v:.2f}" for p, v in per.items() if v >= 1.0]
             ok = [f"{PART_LABEL[p]} {v:.2f}" for p, v in per.items() if v < 1.0]
-            line = (f"{smp.upper()} locality (paper: the unedited parts stay as they were), mean over the edits: "
+            line = (f"{fig_label(smp)} locality (paper: the unedited parts stay as they were), mean over the edits: "
                     + ", ".join(f"{PART_LABEL[p]} {v:.2f}" for p, v in per.items()) + ".")
             if bad:
                 line += (f" **Not local for {', '.join(b.rsplit(' ', 1)[0] for b in bad)}: the other parts change "
@@ -824,6 +891,22 @@ class Results:
                     f"{k}: {', '.join(v)}" for k, v in flat.items()) + ".**"
             out.append(line)
         return out
+
+
+def fig_label(key: str) -> str:
+    """'lcm' -> 'LCM + control'; 'lcm_kinematic' -> 'LCM + kinematic edits'."""
+    sampler, _, mode = key.partition("_")
+    return f"{sampler.upper()} + " + ("kinematic edits" if mode == "kinematic" else "control")
+
+
+def fk_positions(feats: np.ndarray, skel) -> np.ndarray:
+    """Joint positions [T, J, 3] by forward kinematics of the features' root and local rotations (what a BVH
+    written from them shows), with the Python reference's own code."""
+    import torch
+    from .features import features_to_local_rotations, fk, recover_root
+    f = torch.as_tensor(np.asarray(feats, dtype=np.float64))
+    _, root = recover_root(f, skel)
+    return fk(skel, root.numpy(), features_to_local_rotations(f, skel).numpy())
 
 
 def num(x: float) -> str:
@@ -881,6 +964,7 @@ def main(argv=None):
         with R.timed("Fig. 3: select clips"):
             R.select_fig_clips()
         figs["lcm"] = R.fig3("lcm", a.fig_clips)
+        figs["lcm_kinematic"] = R.fig3("lcm", a.fig_clips, mode="kinematic")
         if R.has["controlnet_flow"] and a.fig_flow_clips > 0:
             figs["flow"] = R.fig3("flow", min(a.fig_flow_clips, a.fig_clips))
     fig_paths = R.plot(figs) if figs else {}

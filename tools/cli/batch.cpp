@@ -9,10 +9,14 @@
 //   frames     frames to generate (default: the control reference's length, else 120)
 //   seed       noise seed (default 0)
 //   sampler    "lcm" | "ddim" | "flow" (default "lcm"); steps, guidance: default = the model's
-//   control    path to an UNNORMALISED features .npy [T, D] (the cache layout): its phase, edited by
-//              "edits", controls the generation. Relative paths are relative to the job file's folder.
-//   edits      list of edit strings ("right_arm.A*=1.5", docs/pipeline.md); without "control" they edit the
-//              phase of the motion generated from the same text and seed (as `bpc generate --edit`)
+//   control    path to an UNNORMALISED features .npy [T, D] (the cache layout): its phase controls the
+//              generation (edited by "edits" in the control edit mode). Relative paths are relative to the job
+//              file's folder.
+//   edits      list of edit strings ("right_arm.A*=1.5", docs/pipeline.md): applied to the generated motion
+//              (edit_mode kinematic) or, edit_mode control, to the phase (the control's, or without "control" the
+//              phase of the motion generated from the same text and seed), as `bpc generate --edit`
+//   edit_mode  "kinematic" (default: the edits change the generated motion's parts in joint space,
+//              bpc::edit_motion) or "control" (the edited phase controls the generation, as above)
 //   strength   ControlNet residual scale (default: the model's)
 //   reconstruct  path to a features .npy: instead of generating, VAE-encode it (posterior mean) and decode
 //              at its length (the "VAE reconstruction" row); text and sampler keys are ignored
@@ -118,7 +122,7 @@ std::string npz_bytes(const std::vector<std::pair<std::string, std::string>>& en
 
 // ---- jobs -----------------------------------------------------------------------------------------------
 const std::vector<std::string> kKeys = {"text", "frames", "seed", "sampler", "steps", "guidance", "control",
-                                        "edits", "strength", "reconstruct", "out", "phase_out"};
+                                        "edits", "edit_mode", "strength", "reconstruct", "out", "phase_out"};
 
 std::string resolve(const fs::path& base, const std::string& p) {
   const fs::path q(p);
@@ -178,7 +182,7 @@ struct Batch {
     BPC_CHECK(job.is_object(), "a job must be a JSON object, got ", job.type_name());
     for (auto it = job.begin(); it != job.end(); ++it)
       BPC_CHECK(std::find(kKeys.begin(), kKeys.end(), it.key()) != kKeys.end(), "unknown key '", it.key(),
-                "' (known: text frames seed sampler steps guidance control edits strength reconstruct out phase_out)");
+                "' (known: text frames seed sampler steps guidance control edits edit_mode strength reconstruct out phase_out)");
     auto str = [&](const char* k) -> std::optional<std::string> {
       if (!job.contains(k)) return std::nullopt;
       BPC_CHECK(job[k].is_string(), "'", k, "' must be a string, got ", job[k].dump());
@@ -229,7 +233,7 @@ struct Batch {
     const bpc::Mat* result = nullptr;
     bpc::Mat recon;
     if (auto rec = str("reconstruct")) {
-      for (const char* k : {"control", "edits", "strength"})
+      for (const char* k : {"control", "edits", "edit_mode", "strength"})
         BPC_CHECK(!job.contains(k), "'reconstruct' takes no '", k, "'");
       const std::string path = resolve(base, *rec);
       const bpc::Mat& f = load_ref(ref, path, model.n_features());
@@ -267,9 +271,19 @@ struct Batch {
         for (const auto& e : edits) (void)bpc::phase::parse_edit(e);  // grammar errors before any work
       }
       const auto control = str("control");
+      bool kinematic = true;
+      if (auto m = str("edit_mode")) {
+        BPC_CHECK(*m == "kinematic" || *m == "control", "'edit_mode' must be \"kinematic\" or \"control\", got '", *m, "'");
+        kinematic = *m == "kinematic";
+      }
       if (auto s = num("strength")) {
-        BPC_CHECK(control || !edits.empty(), "'strength' needs 'control' or 'edits'");
+        BPC_CHECK(control || (!edits.empty() && !kinematic), "'strength' needs 'control' or 'edits' with edit_mode control");
         p.strength = *s;
+      }
+      std::vector<bpc::phase::PhaseEdit> kinematic_edits;
+      if (kinematic) {
+        for (const auto& e : edits) kinematic_edits.push_back(bpc::phase::parse_edit(e));
+        edits.clear();  // the phase (if any) stays as extracted; the edits act on the generated motion
       }
       std::vector<std::string> unknown;
       p.embedding = ctx.embed(p.text, &unknown);
@@ -296,6 +310,7 @@ struct Batch {
         }
       }
       result = &ctx.generate_features(p).features;
+      if (!kinematic_edits.empty()) result = &ctx.edit_last(kinematic_edits).features;
     }
 
     const bpc::Mat& f = *result;
@@ -324,7 +339,8 @@ const char* kBatchUsage =
     "usage: bpc batch JOBS.json --out-dir DIR [--model DIR] [--report REPORT.json]\n"
     "  Runs every job of JOBS.json (a list, or {\"defaults\": {...}, \"jobs\": [...]}) in one process and writes\n"
     "  each result to DIR as float32 [T, D] unnormalised features (.npy). Job keys: text, frames, seed, sampler,\n"
-    "  steps, guidance, control (features .npy), edits (list), strength, reconstruct (features .npy), out,\n"
+    "  steps, guidance, control (features .npy), edits (list), edit_mode (kinematic | control), strength,\n"
+    "  reconstruct (features .npy), out,\n"
     "  phase_out (true or NAME.npz: A F S B [T, parts, K] of the output). A failed job is reported as\n"
     "  'job I: error: ...' and the others still run; exit status 1 when any job failed.\n";
 

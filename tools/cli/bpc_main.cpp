@@ -79,8 +79,10 @@ const char* kGenerateUsage =
     "                    [--preview OUT.png|OUT.svg]\n"
     "\n"
     "Generates a motion (at least one of --out / --json / --preview). With --control, the phase of the\n"
-    "reference BVH (edited by each --edit) controls the generation and --frames defaults to its length; with\n"
-    "--edit alone, the edits apply to the phase of the motion generated from the same text and seed.\n"
+    "reference BVH controls the generation and --frames defaults to its length. Each --edit then changes\n"
+    "the generated motion's body part (kinematic edit mode, the default), or, with --edit-mode control,\n"
+    "the phase that controls a new generation (the reference's, or with --edit alone the phase of the\n"
+    "motion generated from the same text and seed).\n"
     "\n"
     "  --text TEXT        the prompt: words of the letters a-z (others are ignored), at most the model's\n"
     "                     max words; a word outside the vocabulary is replaced by its nearest vocabulary word\n"
@@ -112,8 +114,14 @@ const char* kGenerateUsage =
     "  --edit EDIT        a phase edit (repeatable): part.K[.channel](*=|+=)value[@start:end[:blend]], K in\n"
     "                     A F (scale, *=) or S B (shift, +=); parts: left_up right_up left_low right_low trunk,\n"
     "                     left_arm right_arm left_leg right_leg, arms legs all\n"
+    "  --edit-mode M      kinematic (default): the part's joint rotations in the generated motion are scaled\n"
+    "                     about their mean (A), retimed (F) or shifted by cycles of the part's own dominant\n"
+    "                     frequency (S); every other joint keeps its rotation, the motion its frames; A F S\n"
+    "                     on whole parts only (the response is printed on stderr). control: the motion is\n"
+    "                     regenerated under the edited phase by the Phase ControlNet (the paper's way: the\n"
+    "                     whole body re-synthesised; follows edits weakly with the shipped model, docs/pipeline.md)\n"
     "  --strength X       ControlNet residual scale, finite (default: the model's control strength);\n"
-    "                     needs --control or --edit\n"
+    "                     needs --control or --edit-mode control\n"
     "  --no-foot-lock     the motion exactly as decoded (default: contact feet pinned, the root re-solved on the\n"
     "                     ground plane, feet kept above the floor; joint rotations untouched)\n"
     "  --out FILE         .bvh (Bandai hierarchy, ZXY Euler) or .gltf / .glb (glTF 2.0: skin + animation,\n"
@@ -189,7 +197,8 @@ struct Args {
 bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
-                                               "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix"};
+                                               "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix",
+                                               "--edit-mode"};
   static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
                                                "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
@@ -423,6 +432,15 @@ int cmd_generate(const Args& a) {
     metres = *u == "m";
   }
   if (get("--strength") && !control && a.edits.empty()) usage_error("--strength needs --control or --edit");
+  // kinematic (default): the edits change the generated motion's joints; control: the motion is regenerated
+  // under the edited phase by the Phase ControlNet (the paper's way; weak with the shipped model)
+  bool kinematic = true;
+  if (const std::string* m = get("--edit-mode")) {
+    if (*m != "kinematic" && *m != "control") usage_error("--edit-mode '" + *m + "': use kinematic or control");
+    if (a.edits.empty()) usage_error("--edit-mode needs --edit");
+    kinematic = *m == "kinematic";
+  }
+  if (get("--strength") && !control && kinematic) usage_error("--strength applies to --control or --edit-mode control");
   if (out && json && bpc::same_file(*out, *json)) usage_error("--out and --json name the same file '" + *out + "'");
 
   bpc::GenerateParams p;
@@ -503,14 +521,14 @@ int cmd_generate(const Args& a) {
               " frames (omit --frames to use the reference length)");
     p.n_frames = *frames;
     const bpc::phase::PhaseParams ph = ctx.extract_phase(model.normalise(ref));
-    p.control = model.apply_edits(ph, edits);
+    p.control = model.apply_edits(ph, kinematic ? std::vector<bpc::phase::PhaseEdit>{} : edits);
     if (preview) ghost = bpc::render::poses_of(bpc::skel::read_bvh_motion(*control, model.skeleton()));
   } else {
     p.n_frames = frames.value_or(!timeline.empty() ? p.timeline.back().start_frame +
                                                                  static_cast<int>(std::lround(5 * model.fps()))
                                  : prefix ? static_cast<int>(p.prefix.rows()) + 120
                                           : 120);
-    if (!edits.empty()) {
+    if (!edits.empty() && !kinematic) {
       // the unedited motion: its phase is what the edits change (with kinematics for the preview's ghost)
       if (preview)
         ghost = bpc::render::poses_of(ctx.generate(p).positions, model.fps());
@@ -520,7 +538,19 @@ int cmd_generate(const Args& a) {
       p.control = model.apply_edits(ph, edits);
     }
   }
-  const bpc::Motion& m = ctx.generate(p);
+  const bpc::Motion* motion = &ctx.generate(p);
+  if (kinematic && !edits.empty()) {
+    if (preview && !control) ghost = bpc::render::poses_of(motion->positions, model.fps());
+    std::vector<bpc::PartEditReport> report;
+    motion = &ctx.edit_last(edits, &report);
+    for (const auto& r : report) {
+      const char kind = r.edit[r.edit.find('.') + 1];
+      std::fprintf(stderr, "bpc: %s: %s %.3g; response of the part: %s %.2f (joint positions), %.2f (phase "
+                   "extractor)\n", r.edit.c_str(), kind == 'A' ? "gain" : kind == 'F' ? "rate" : "frames", r.applied,
+                   kind == 'S' ? "lag cycles" : "ratio", r.model_free, r.extractor);
+    }
+  }
+  const bpc::Motion& m = *motion;
   std::optional<bpc::AtomicFile> preview_file;
   if (preview) {
     bpc::render::FilmstripOptions o;

@@ -4,7 +4,9 @@
 //   bpc response --text "a person waves with the right hand" --edit right_arm.A*=1.5 [--json resp.json]
 //
 // Generates the text's motion (the unedited one), extracts its phase, applies the edits (the commanded
-// phase), generates again with the same text and seed under that phase as control (the edited motion),
+// phase); the edited motion is the unedited one with the edits applied to its parts (kinematic mode, the
+// default: bpc::edit_motion) or, --edit-mode control, generated again with the same text and seed under the
+// commanded phase as control;
 // extracts the edited motion's phase and prints, per body part, the commanded against the realized response:
 // extractor A ratio, advance-rate ratio and S shift (closed loop), and the model-free amplitude ratio,
 // dominant-frequency ratio, cross-correlation lag and locality.
@@ -32,9 +34,10 @@ namespace {
 const char* kResponseUsage =
     "usage: bpc response --text TEXT --edit EDIT [--edit EDIT]... [options]\n"
     "\n"
-    "Generates the text's motion, extracts its phase, applies the edits and generates the edited motion with\n"
-    "the same text and seed under the edited phase as control; then prints per body part how well the edits\n"
-    "were followed:\n"
+    "Generates the text's motion and its edited version: the edits applied to the motion's parts (kinematic\n"
+    "edit mode, the default, as bpc generate --edit), or with --edit-mode control the motion generated again\n"
+    "with the same text and seed under the edited phase as control; then prints per body part how well the\n"
+    "edits were followed (commanded = the edited phase of the unedited motion):\n"
     "  extractor (closed loop): commanded vs realized A ratio (mean A over frames and channels), phase-advance\n"
     "    rate ratio (strongest channel; follows F edits) and S shift (cycles, circular mean over channels);\n"
     "  model-free (joint positions, root-relative, heading frame): amplitude ratio (std of the part's joints),\n"
@@ -52,7 +55,8 @@ const char* kResponseUsage =
     "  --sampler S      lcm | ddim | flow (default lcm)\n"
     "  --steps N        sampler steps (default: the model's)\n"
     "  --guidance X     guidance (default: the model's)\n"
-    "  --strength X     ControlNet strength of the edited generation (default: the model's)\n"
+    "  --edit-mode M    kinematic (default) or control (bpc generate --help)\n"
+    "  --strength X     ControlNet strength of the edited generation (default: the model's; control mode)\n"
     "  --json OUT.json  also writes every measure (and the raw unedited values) as JSON\n"
     "  --model DIR      model directory (default: $BPC_MODEL, else the built-in data/model)\n"
     "  -h, --help       this help\n"
@@ -66,7 +70,7 @@ struct ResponseArgs {
 
 ResponseArgs parse_response_args(int argc, char** argv) {
   static const char* kValued[] = {"--text", "--edit", "--frames", "--seed", "--sampler", "--steps",
-                                  "--guidance", "--strength", "--json", "--model"};
+                                  "--guidance", "--strength", "--json", "--model", "--edit-mode"};
   ResponseArgs a;
   for (int i = 2; i < argc; ++i) {
     const std::string s = argv[i];
@@ -158,6 +162,12 @@ int cmd_response(int argc, char** argv, std::string (*model_dir_fn)(const std::s
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
   const std::optional<double> strength =
       get("--strength") ? std::optional<double>(parse_double("--strength", *get("--strength"))) : std::nullopt;
+  bool kinematic = true;  // as bpc generate: the edits change the generated motion's parts
+  if (auto v = get("--edit-mode")) {
+    if (*v != "kinematic" && *v != "control") usage_error("--edit-mode '" + *v + "': use kinematic or control");
+    kinematic = *v == "kinematic";
+  }
+  if (strength && kinematic) usage_error("--strength applies to --edit-mode control");
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
 
@@ -173,9 +183,14 @@ int cmd_response(int argc, char** argv, std::string (*model_dir_fn)(const std::s
   const bpc::Motion unedited = ctx.generate(p);  // a copy: the context's last() is overwritten next
   const bpc::phase::PhaseParams ph_unedited = ctx.extract_phase(unedited.features_norm);
   const bpc::phase::PhaseParams ph_commanded = model.edit_params(ph_unedited, edits);
-  p.control = model.manifold(ph_commanded);
-  p.strength = strength;
-  const bpc::Motion edited = ctx.generate(p);
+  bpc::Motion edited;
+  if (kinematic) {
+    edited = bpc::edit_motion(ctx, unedited, edits);
+  } else {
+    p.control = model.manifold(ph_commanded);
+    p.strength = strength;
+    edited = ctx.generate(p);
+  }
   const bpc::phase::PhaseParams ph_edited = ctx.extract_phase(edited.features_norm);
   const std::vector<bpc::phase::PartResponse> rows = bpc::phase::measure_response(
       bpc::phase::positions_motion(unedited.positions, unedited.fps),

@@ -52,20 +52,33 @@ struct PhaseEdit {
   std::optional<int> end;      ///< one past the last frame (empty: the clip length)
   int blend = 0;               ///< ramp length in frames outside each edge of the range
 
-  /// The edit as an edit string (value printed with 17 significant digits). parse_edit reads it back to the
-  /// same edit whenever there is no range or the range has an end (an open end prints as "<end>").
+  /// The edit as an edit string (the value with the fewest significant digits, at most 17, that read back as
+  /// the same double: 0.8, not 0.80000000000000004). parse_edit reads it back to the same edit whenever there
+  /// is no range or the range has an end (an open end prints as "<end>").
   std::string to_string() const {
     std::ostringstream os;
-    os.precision(17);
     os << part << '.' << kind;
     if (channel) os << '.' << *channel;
-    os << ((kind == 'A' || kind == 'F') ? "*=" : "+=") << value;
+    os << ((kind == 'A' || kind == 'F') ? "*=" : "+=") << shortest(value);
     if (start || end) {
       os << '@' << start.value_or(0) << ':';
       if (end) os << *end; else os << "<end>";
       if (blend) os << ':' << blend;
     }
     return os.str();
+  }
+
+ private:
+  static std::string shortest(double v) {
+    std::string out;
+    for (int digits = 1; digits <= 17; ++digits) {
+      std::ostringstream os;
+      os.precision(digits);
+      os << v;
+      out = os.str();
+      if (std::strtod(out.c_str(), nullptr) == v || !std::isfinite(v)) break;
+    }
+    return out;
   }
 };
 
