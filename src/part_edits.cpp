@@ -18,6 +18,24 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kMinCycles = 2.0;  // cycles of a part in the motion for the periodic continuation
+// The part's frequency and the report's model-free measures read at most this many frames (20 s at 20 fps)
+// from the start of the edit's range: their spectrum grows with the square of the frames, and a long motion (up
+// to kMaxLongFrames) would take minutes. From the start, because an F edit's clock starts there: the edited
+// window then shows the same stretch of the motion as the unedited one, only faster or slower.
+constexpr int kAnalysisFrames = 400;
+
+// The skeleton motion of rows [start, start + n) of features f.
+skel::Motion motion_of_rows(const Mat& f, const skel::Skeleton& s, int start, int n) {
+  return skel::features_to_motion(f.middleRows(start, n), s);
+}
+
+// First row of the analysis window of an edit with frame weights w over T rows.
+int analysis_start(const std::vector<double>& w, int T) {
+  if (T <= kAnalysisFrames) return 0;
+  int first = 0;
+  while (first < T - 1 && w[static_cast<size_t>(first)] <= 0) ++first;
+  return std::min(first, T - kAnalysisFrames);
+}
 
 // Mean over the named parts of a per-part measure, skipping undefined (NaN) values; NaN when all are.
 template <class Fn>
@@ -90,10 +108,11 @@ Motion edit_motion(Context& ctx, const Motion& motion, const std::vector<phase::
     pe.kind = e.kind;
     pe.weight = weights[i];
     pe.root_follows = names.count("left_low") && names.count("right_low");
-    const skel::Motion before = skel::features_to_motion(f, s);
+    const int a0 = analysis_start(pe.weight, T), an = std::min(T, kAnalysisFrames);
+    const skel::Motion before = motion_of_rows(f, s, a0, an);
     PartEditReport r;
     r.edit = e.to_string();
-    const double hz = T >= phase::kResponseMinFrames
+    const double hz = an >= phase::kResponseMinFrames
                           ? mean_over(names, [&](const std::string& p) { return phase::dominant_frequency(before, s, p); })
                           : kNaN;
     r.part_hz = std::isfinite(hz) ? hz : 0.0;
@@ -111,10 +130,10 @@ Motion edit_motion(Context& ctx, const Motion& motion, const std::vector<phase::
     Mat edited = skel::apply_part_edit(f, s, pe);
     r.applied = pe.value;
     // the response, for the report
-    const skel::Motion after = skel::features_to_motion(edited, s);
+    const skel::Motion after = motion_of_rows(edited, s, a0, an);
     r.model_free = mean_over(names, [&](const std::string& p) {
       if (e.kind == 'A') return phase::response_detail::ratio(phase::part_amplitude(after, s, p), phase::part_amplitude(before, s, p));
-      if (T < phase::kResponseMinFrames) return kNaN;
+      if (an < phase::kResponseMinFrames) return kNaN;
       if (e.kind == 'F') return phase::response_detail::ratio(phase::dominant_frequency(after, s, p), phase::dominant_frequency(before, s, p));
       return phase::response_lag(after, before, s, p);
     });

@@ -218,3 +218,29 @@ TEST(KinematicEdit, ResponsesOnAKnownRhythm) {
   out = edit_motion(ctx, m, edits({"left_leg.A*=1.5"}), &rep);
   EXPECT_LT((out.features - m.features).cwiseAbs().maxCoeff(), 1e-5f);
 }
+
+// A long (windowed) motion: the edit keeps its 2,000 frames and the rotations outside the legs, and its measures
+// read a bounded window (an unbounded spectrum over every frame took minutes at the 20,000-frame limit).
+TEST(KinematicEdit, LongMotionKeepsItsLengthAndTheOtherJoints) {
+  const Model& model = shipped();
+  const skel::Skeleton& s = model.skeleton();
+  Context ctx(model);
+  GenerateParams p;
+  p.text = "a person walks forward";
+  p.n_frames = 2000;
+  p.seed = 3;
+  const Motion before = ctx.generate(p);
+  std::vector<PartEditReport> rep;
+  const Motion after = edit_motion(ctx, before, edits({"legs.F*=0.5"}), &rep);
+  ASSERT_EQ(after.n_frames(), 2000);
+  ASSERT_EQ(rep.size(), 1u);
+  EXPECT_GT(rep[0].part_hz, 0.3);  // the walk steps
+  EXPECT_LT(rep[0].model_free, 0.8);  // slower steps in the analysed window
+  const auto& legs_l = s.part_joints.at("left_low");
+  const auto& legs_r = s.part_joints.at("right_low");
+  for (int j = 1; j < s.n_joints(); ++j) {
+    if (std::count(legs_l.begin(), legs_l.end(), j) || std::count(legs_r.begin(), legs_r.end(), j)) continue;
+    for (int t = 0; t < 2000; t += 97)
+      for (int c = 0; c < 4; ++c) ASSERT_EQ(after.rotations(t, 4 * j + c), before.rotations(t, 4 * j + c)) << j;
+  }
+}

@@ -354,7 +354,8 @@ class Context {
 
 /// Kinematic phase edits (include/bpc/skeleton/part_edit.hpp): each edit of `edits`, in order, changes the
 /// named parts' joint rotations in `motion` itself (A x s: their deviation from the mean rotation scaled by s;
-/// F x f: retimed by f; S + d: shifted by d cycles of the part's model-free dominant frequency) and leaves every
+/// F x f: retimed by f; S + d: shifted by d cycles of the part's model-free dominant frequency, measured on at
+/// most 400 frames from the start of the edit's range, as the report's responses) and leaves every
 /// other joint's rotation exactly as it was; the result has the same frames. Both legs edited: the root's
 /// travel follows them. The paper's alternative, regenerating under the edited phase with the Phase ControlNet
 /// (GenerateParams::control), re-synthesises the whole body but follows edits weakly with the shipped model
