@@ -21,6 +21,7 @@
 
 #include "bpc/model/all.hpp"
 #include "golden.hpp"
+#include "malloc_count.hpp"
 
 using namespace bpc;
 using namespace bpc::model;
@@ -28,30 +29,10 @@ using bpc::test::data_path;
 using bpc::test::expect_close;
 using bpc::test::Golden;
 
-// ---- allocation counting (glibc): every heap allocation, Eigen's included, goes through malloc ----------
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_mallocs{0};
-}  // namespace
-#if defined(__GLIBC__)
-extern "C" void* __libc_malloc(size_t);
-extern "C" void* malloc(size_t n) noexcept {
-  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-#endif
+using bpc::test::count_mallocs;
+using bpc::test::kCountMallocs;
 
 namespace {
-
-/// Heap allocations made by f() (always 0 where malloc cannot be interposed, i.e. without glibc).
-template <class F>
-long count_mallocs(F&& f) {
-  g_mallocs = 0;
-  g_counting = true;
-  f();
-  g_counting = false;
-  return g_mallocs.load();
-}
 
 Config config_of(const Golden& g) {
   std::string s;
@@ -232,6 +213,7 @@ TEST(Models, LatentTokensAndFixedDurationAlignment) {
 }
 
 TEST(Models, VaeAllocatesNothingAfterFirstCall) {
+  if (!kCountMallocs) GTEST_SKIP() << "malloc is the sanitizer's: allocations are not counted";
   for (const char* name : {"model_vae", "model_vae_aligned", "model_vae_fpt"}) {
     SCOPED_TRACE(name);
     Golden g(name);
@@ -505,7 +487,9 @@ TEST(GoldenModels, PhaseControlNetFramesPerToken) {
   EXPECT_THROW(den.forward(z.topRows(2), t, text, gw, &res, eps, dws), Error);         // residuals are [5, d]
   EXPECT_THROW(cn.residuals(z.topRows(2), t, text, control, gw, strength, res, ws), Error);  // control [3, 8]
 
-  EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), z, text, t, gw, strength), 0);  // 3 tokens
+  if (kCountMallocs) {
+    EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), z, text, t, gw, strength), 0);  // 3 tokens
+  }
 }
 
 // torch.adaptive_avg_pool1d bins, including T < n (repeated rows) and T not a multiple of n (exact sums).
@@ -553,7 +537,9 @@ TEST(GoldenModels, PhaseControlNet) {
   EXPECT_THROW(cn.residuals(g.in("z"), t, g.in("text"), Mat::Zero(3, 8), gw, strength, res, ws), Error);
 
   // No allocation once the workspaces are warm.
-  EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), g.in("z"), g.in("text"), t, gw, strength), 0);
+  if (kCountMallocs) {
+    EXPECT_EQ(warm_controlled_mallocs(cn, den, g.in("phase"), g.in("z"), g.in("text"), t, gw, strength), 0);
+  }
 }
 
 // Zero-initialised projections (cond_mlp_3, controlnet_blocks: the state before training): control embedding
@@ -688,7 +674,9 @@ TEST(Models, PhaseExtractorThreadsAndAllocations) {
 #endif
   EXPECT_TRUE(p1.A == p2.A && p1.F == p2.F && p1.S == p2.S && p1.B == p2.B);
   ext.extract(feats, p2, ws);
-  EXPECT_EQ(count_mallocs([&] { ext.extract(feats, p2, ws); }), 0);
+  if (kCountMallocs) {
+    EXPECT_EQ(count_mallocs([&] { ext.extract(feats, p2, ws); }), 0);
+  }
 }
 
 // ============================================================================================ shipped size

@@ -31,6 +31,7 @@
 #include "bpc/pipeline.hpp"
 #include "bpc/skeleton/all.hpp"
 #include "golden.hpp"
+#include "malloc_count.hpp"
 #include "npz_builder.hpp"
 
 using namespace bpc;
@@ -39,29 +40,8 @@ using bpc::test::expect_close;
 using bpc::test::expect_close_cyclic;
 using bpc::test::Golden;
 
-// ---- allocation counting (glibc): every heap allocation, Eigen's included, goes through malloc ----------
-// Not under ASan / TSan, which replace malloc themselves (the asan preset skips the allocation test).
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define BPC_COUNT_MALLOC 0
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-#define BPC_COUNT_MALLOC 0
-#endif
-#endif
-#ifndef BPC_COUNT_MALLOC
-#define BPC_COUNT_MALLOC 1
-#endif
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_mallocs{0};
-}  // namespace
-#if BPC_COUNT_MALLOC
-extern "C" void* __libc_malloc(size_t);
-extern "C" void* malloc(size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-#endif
+using bpc::test::g_counting;
+using bpc::test::g_mallocs;
 
 namespace {
 
@@ -284,7 +264,7 @@ TEST(Pipeline, TwoThreadsMatchSerial) {
 }
 
 TEST(Pipeline, GenerateFeaturesAllocatesNothingAfterTheFirstCall) {
-  if (!BPC_COUNT_MALLOC) GTEST_SKIP() << "malloc is the sanitizer's: allocations are not counted";
+  if (!bpc::test::kCountMallocs) GTEST_SKIP() << "malloc is the sanitizer's: allocations are not counted";
 #ifdef _OPENMP
   const int threads = omp_get_max_threads();
   omp_set_num_threads(1);  // Eigen's multi-threaded GEMM allocates; the promise is for 1 thread
