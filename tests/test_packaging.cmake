@@ -268,7 +268,10 @@ endif()
   run("${WORK}/consumer_cpp_pkgconfig" "${MODEL}" "${WORK}/pc_out.gltf")
 else()
   set(_pk ${CMAKE_CURRENT_SOURCE_DIR}/test_packaging.cmake)
-  if(BPC_INSTALL)
+  # A sanitised build (the asan preset) installs a library that only sanitised programs can link, and these
+  # consumers are built plain (as a user's would be): the install cases run in unsanitised builds only.
+  string(FIND "${CMAKE_CXX_FLAGS}" "-fsanitize" _bpc_sanitised)
+  if(BPC_INSTALL AND _bpc_sanitised EQUAL -1)
     get_target_property(_bpc_soversion bpc SOVERSION)
     add_test(NAME packaging_install COMMAND ${CMAKE_COMMAND} -DCASE=install -DBUILD=${PROJECT_BINARY_DIR}
       -DSRC=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/packaging -DCONFIG=$<CONFIG>

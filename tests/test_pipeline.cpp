@@ -527,7 +527,7 @@ TEST(Pipeline, LongMotionWithControlAndCancel) {
   const Motion m = ctx.generate(p);
   EXPECT_EQ(m.n_frames(), 150);
   EXPECT_TRUE(m.features.allFinite());
-  p.control = p.control.topRows(100);
+  p.control = Mat(p.control.topRows(100));  // a copy first: assigning its own block to a matrix reads freed memory
   expect_error([&] { ctx.generate(p); }, "control phase has 100 frames, generating 150");
   p.control.resize(0, 0);
   ctx.set_progress([](int step, int) { return step < 3; });
