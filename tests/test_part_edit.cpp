@@ -184,14 +184,15 @@ void expect_untouched_outside(const Mat& in, const Mat& out, const std::vector<i
   }
 }
 
-PartEdit arm_edit(char kind, double value) {
+PartEdit edit_of(std::vector<int> joints, char kind, double value) {
   PartEdit e;
-  e.joints = arm_joints();
+  e.joints = std::move(joints);
   e.kind = kind;
   e.value = value;
   e.period = kPeriod;
   return e;
 }
+PartEdit arm_edit(char kind, double value) { return edit_of(arm_joints(), kind, value); }
 
 }  // namespace
 
@@ -321,11 +322,7 @@ TEST(PartEdit, ShiftShowsWhatTheArmDidKFramesLater) {
 TEST(PartEdit, LegsWithTheRootRetimedHalveTheWalkingSpeed) {
   const Skeleton& s = skeleton();
   const Mat in = features();
-  PartEdit e;
-  e.joints = leg_joints();
-  e.kind = 'F';
-  e.value = 0.5;
-  e.period = kPeriod;
+  PartEdit e = edit_of(leg_joints(), 'F', 0.5);
   e.root_follows = true;
   const Mat out = apply_part_edit(in, s, e);
   ASSERT_EQ(out.rows(), in.rows());
@@ -367,11 +364,7 @@ TEST(PartEdit, LegsWithTheRootRetimedHalveTheWalkingSpeed) {
 TEST(PartEdit, LegsWithoutRootFollowKeepTheRootsTravel) {
   const Skeleton& s = skeleton();
   const Mat in = features();
-  PartEdit e;
-  e.joints = leg_joints();
-  e.kind = 'F';
-  e.value = 0.5;
-  e.period = kPeriod;
+  const PartEdit e = edit_of(leg_joints(), 'F', 0.5);
   const Mat out = apply_part_edit(in, s, e);
   expect_untouched_outside(in, out, e.joints, false);
   for (const char* g : {"root_rot_vel", "root_lin_vel_xz", "root_height", "root_rot6d"})

@@ -268,13 +268,12 @@ inline Mat apply_part_edit(const Mat& features, const Skeleton& s, const PartEdi
 
   // FK change of every joint (world frame, root at (0, height, 0) so that only root-relative motion counts).
   std::vector<glm::dvec3> r0(T), r1(T);
-  std::vector<glm::dmat3> rot_old = rot;
   for (int t = 0; t < T; ++t) {
     r0[t] = glm::dvec3(0.0, height[t], 0.0);
     r1[t] = glm::dvec3(0.0, height_new[t], 0.0);
     if (pelvis) rot_new[static_cast<size_t>(t) * J] = rot_y(psi[t]) * tilt_new[t];
   }
-  const std::vector<glm::dvec3> p0 = fk(s.parents, r0, rot_old, s.offsets), p1 = fk(s.parents, r1, rot_new, s.offsets);
+  const std::vector<glm::dvec3> p0 = fk(s.parents, r0, rot, s.offsets), p1 = fk(s.parents, r1, rot_new, s.offsets);
   std::vector<bool> moved(J, false);
   for (int j = 0; j < J; ++j)
     for (int t = 0; t < T && !moved[j]; ++t) moved[j] = p1[static_cast<size_t>(t) * J + j] != p0[static_cast<size_t>(t) * J + j];
