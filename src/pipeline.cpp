@@ -740,7 +740,6 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
     BPC_CHECK(P >= G, "prefix has ", P, " frames; at least one latent token (", G, " frames) is needed");
     BPC_CHECK(P < n, "prefix has ", P, " frames; n_frames ", n, " (which counts them) must be larger");
     BPC_CHECK(p.prefix.allFinite(), "prefix contains NaN or infinity");
-    BPC_CHECK(p.timeline.empty(), "a prefix continues one text: a timeline with a prefix is not supported");
   }
   // Segment starts, rounded to tokens.
   std::vector<int> a;
@@ -773,6 +772,13 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
       }
       a.push_back(round_to(seg.start_frame, G));
     }
+    // With a prefix, segment 0 continues it; the first transition must start after the prefix's last frame, or
+    // it would cross-fade the prefix into the second text (the frames count the prefix: 0 is its first frame).
+    if (P > 0 && a.size() > 1)
+      BPC_CHECK(a[1] - TR / 2 >= P, "timeline segment 1 (frame ", p.timeline[1].start_frame, ") starts its transition at frame ",
+                a[1] - TR / 2, " (starts rounded to ", G, "-frame tokens; transitions of ", TR,
+                " frames centred on the start), inside the prefix (", P, " frames); start it at frame ", P + TR / 2,
+                " or later (the timeline's frames count the prefix)");
     for (size_t i = 1; i < a.size(); ++i) {
       const int end = i + 1 < a.size() ? a[i + 1] : n;
       const int len_prev = a[i] - a[i - 1];

@@ -63,7 +63,16 @@ bpc_cli_test(authoring_prefix_missing 1 "prefix BVH '/nonexistent.bvh' not found
   "${_g}|--text|a person runs|--prefix|/nonexistent.bvh|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_prefix_is_out 1 "refusing to overwrite the input '.*jogging.bvh'"
   "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--out|${_ao}/jogging.bvh")
-set_tests_properties(cli_authoring_prefix cli_authoring_prefix_too_long cli_authoring_prefix_is_out PROPERTIES
+# a prefix continued by a timeline: segment 0 continues it, the frames count it
+bpc_cli_test(authoring_prefix_timeline 0 "generated 300 frames .*segments at frames 0 200"
+  "${_g}|--timeline|0:a person runs%SEMI% 200:a person waves with the right hand|--prefix|${_ao}/jogging.bvh|--frames|300|--out|${_ao}/continued_tl.bvh"
+  -DUNCHANGED=${_ao}/jogging.bvh)
+bpc_cli_test(authoring_prefix_timeline_early 1 "timeline segment 1 \\(frame 130\\) starts its transition at frame 112 .*inside the prefix \\(120 frames\\)"
+  "${_g}|--timeline|0:a person runs%SEMI% 130:waves|--prefix|${_ao}/jogging.bvh|--out|${_ao}/x.bvh")
+bpc_cli_test(authoring_prefix_then 0 "'then' splits the text into a timeline: 0:a person runs. 220:waves.*generated 320 frames"
+  "${_g}|--text|a person runs and then waves|--prefix|${_ao}/jogging.bvh|--out|${_ao}/continued_then.bvh")
+set_tests_properties(cli_authoring_prefix cli_authoring_prefix_too_long cli_authoring_prefix_is_out
+  cli_authoring_prefix_timeline cli_authoring_prefix_timeline_early cli_authoring_prefix_then PROPERTIES
   DEPENDS cli_authoring_word_map)
 
 if(BPC_PYTHON_OK)

@@ -1,6 +1,7 @@
 /* tests/test_c_authoring.c - issue 14 from C (C99): the word map (bpc_text_read, bpc_text_mappings, a text
  * without known words refused), long motions (2,000 frames), text timelines (bpc_timeline_segment) and the
- * continuation of a motion (prefix_features) with the shipped model data/model, and their bad input. */
+ * continuation of a motion (prefix_features, also by a timeline) with the shipped model data/model, and their bad
+ * input. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -137,6 +138,21 @@ int main(void) {
     CHECK(bpc_generate(ctx, &p) == BPC_ERR_INVALID_ARGUMENT &&
           contains(bpc_last_error(), "prefix_frames is 260 but prefix_features is NULL"));
     CHECK(bpc_motion_frames(ctx) == 400);
+    /* continued by a timeline: segment 0 continues the prefix, segment 1 starts after it (frames count it) */
+    p.prefix_features = pre;
+    p.text = NULL;
+    tl[0].start_frame = 0;
+    tl[0].text = "a person walks forward";
+    tl[1].start_frame = 300;
+    tl[1].text = "a person runs";
+    p.timeline = tl;
+    p.n_timeline = 2;
+    p.n_frames = 420;
+    CHECK(bpc_generate(ctx, &p) == BPC_OK);
+    CHECK(bpc_motion_frames(ctx) == 420);
+    tl[1].start_frame = 264;
+    CHECK(bpc_generate(ctx, &p) == BPC_ERR_INVALID_ARGUMENT && contains(bpc_last_error(), "inside the prefix (260 frames)"));
+    CHECK(bpc_motion_frames(ctx) == 420);
     free(pre);
   }
 

@@ -571,10 +571,24 @@ TEST(Pipeline, PrefixContinuesAMotion) {
   Mat nan = prefix;
   nan(3, 3) = std::numeric_limits<float>::quiet_NaN();
   bad(nan, 150, "prefix contains NaN or infinity");
+  // A timeline after the prefix: segment 0 continues it, segment 1 (frames counted from the prefix's first)
+  // takes over after it; the prefix's kept frames are the same as with one text.
   GenerateParams t = p;
   t.text.clear();
-  t.timeline = {{0, "walks", {}}, {100, "runs", {}}};
-  expect_error([&] { model.validate(t); }, "a timeline with a prefix is not supported");
+  t.timeline = {{0, "a person runs forward", {}}, {100, "a person waves with the right hand", {}}};
+  const std::vector<WindowPlan> tplan = model.plan_windows(t);
+  EXPECT_EQ(tplan[0].start, plan[0].start);
+  EXPECT_EQ(tplan[0].overlap, plan[0].overlap);
+  EXPECT_EQ(tplan[0].inpainted, plan[0].inpainted);
+  EXPECT_EQ(tplan[0].segment, 0);
+  EXPECT_EQ(tplan.back().segment, 1);
+  EXPECT_EQ(tplan.back().start, 96 - 16);  // segment 1 from the start of its transition (32 frames centred on 96)
+  const Motion tm = ctx.generate_features(t);
+  ASSERT_EQ(tm.n_frames(), 150);
+  EXPECT_EQ((tm.features_norm.topRows(32) - pn.topRows(32)).cwiseAbs().maxCoeff(), 0.0f);
+  EXPECT_GT((tm.features_norm.bottomRows(30) - m.features_norm.bottomRows(30)).cwiseAbs().maxCoeff(), 0.0f);
+  t.timeline[1].start_frame = 80;  // rounded to 80: its transition would begin at frame 64, inside the prefix
+  expect_error([&] { model.validate(t); }, "timeline segment 1 (frame 80) starts its transition at frame 64");
   GenerateParams q = params(SamplerKind::LCM, 1, 40);
   q.prefix = Mat::Zero(20, model.n_features());
   expect_error([&] { test_model().validate(q); }, "a prefix needs a model with a time-invariant latent");

@@ -210,7 +210,8 @@ typedef struct bpc_generate_params {
   /* A motion to continue (NULL = none): unnormalised features [prefix_frames, n_features] (e.g. from
    * bpc_load_bvh_features), at least frames_per_token frames and fewer than n_frames, which counts them. The
    * result starts with this motion (its last overlap frames cross-faded into the continuation) and goes on
-   * with `text`; its last latent tokens condition the first generated window. Not with a timeline. */
+   * with `text` (or a timeline: segment 0 continues it, the timeline's frames count it, segment 1's transition
+   * must begin after it); its last latent tokens condition the first generated window. */
   const float* prefix_features;
   int prefix_frames;
 } bpc_generate_params;

@@ -138,7 +138,8 @@ struct GenerateParams {
   /// token (frames_per_token frames) and fewer than n_frames, which counts them: the result's first P frames
   /// are this motion (its last overlap frames cross-faded into the continuation), then `text` goes on. Its
   /// last whole tokens are encoded with the VAE and inpainted into the first generated window. Windowed
-  /// (needs a time-invariant latent); one text (no timeline). Empty = none.
+  /// (needs a time-invariant latent). With a timeline, segment 0 continues the prefix and the timeline's frames
+  /// count the prefix (frame 0 = its first frame): segment 1's transition must begin after the prefix. Empty = none.
   Mat prefix;
   /// Windowed generation: condition each window on the previous one's latent (true), or generate the windows
   /// independently and only cross-fade them (false: the baseline of docs/long_motion.md).

@@ -102,7 +102,8 @@ const char* kGenerateUsage =
     "  --no-split         keep a text with 'then' as one text (default: 'walks forward and then waves' is a\n"
     "                     timeline of its parts, equally long; without --frames 5 s each)\n"
     "  --prefix REF.bvh   continue this motion (Bandai skeleton, centimetres): the result starts with it and goes\n"
-    "                     on with --text; --frames counts the prefix (default: its length + 120)\n"
+    "                     on with --text (or --timeline: its frames count the prefix, segment 0 continues it);\n"
+    "                     --frames counts the prefix (default: its length + 120)\n"
     "  --seed N           noise seed, 0 .. 2^64-1 (default 0)\n"
     "  --sampler S        lcm | ddim | flow (default lcm)\n"
     "  --steps N          sampler steps (default: the model's, per sampler); lcm: a count of the model's LCM\n"
@@ -463,10 +464,9 @@ int cmd_generate(const Args& a) {
   if (control) require_file(*control, "control BVH");
   const std::string* prefix = get("--prefix");
   if (prefix) require_file(*prefix, "prefix BVH");
-  if (prefix && !timeline.empty()) usage_error("--prefix continues one --text; a --timeline with a prefix is not supported");
   // "walks forward and then waves": a timeline of the parts, equally long (--no-split: one text)
   std::vector<std::string> then_parts;
-  if (timeline.empty() && !a.no_split && !prefix && !control) then_parts = bpc::split_then(p.text);
+  if (timeline.empty() && !a.no_split && !control) then_parts = bpc::split_then(p.text);
   // Every output is checked against every input before the model is loaded and anything is written.
   const std::string mdir = model_dir(a);
   std::vector<std::string> inputs = bpc_cli::model_files(mdir);
@@ -479,12 +479,15 @@ int cmd_generate(const Args& a) {
   const bpc::Model model = bpc::Model::load(mdir);
   std::optional<bpc::render::Poses> ghost;  // --preview: drawn behind the motion
   bpc::Context ctx(model);
+  // A prefix is loaded first: a 'then' timeline shares out the frames after it.
+  if (prefix) p.prefix = model.load_bvh_features(*prefix);
   if (then_parts.size() > 1) {
-    const int total = frames.value_or(static_cast<int>(then_parts.size()) * static_cast<int>(std::lround(5 * model.fps())));
+    const long long k = static_cast<long long>(then_parts.size()), P = p.prefix.rows();
+    const int total = frames.value_or(static_cast<int>(P + k * std::lround(5 * model.fps())));
     std::string shown;
-    for (size_t i = 0; i < then_parts.size(); ++i) {
-      TimelineEntry e;
-      e.start.value = static_cast<double>(static_cast<long long>(i) * total / static_cast<long long>(then_parts.size()));
+    for (long long i = 0; i < k; ++i) {
+      TimelineEntry e;  // segment 0 continues the prefix from frame 0; the others split what follows it
+      e.start.value = static_cast<double>(i == 0 ? 0 : P + i * (total - P) / k);
       e.text = then_parts[i];
       shown += (i ? "; " : "") + std::to_string(e.start.frames(model.fps())) + ":" + e.text;
       timeline.push_back(std::move(e));
@@ -506,7 +509,6 @@ int cmd_generate(const Args& a) {
     for (auto& seg : p.timeline) seg.text.clear();  // the embedding is what generates
   }
   if (overlap) p.overlap_frames = overlap->frames(model.fps());
-  if (prefix) p.prefix = model.load_bvh_features(*prefix);
   if (transition) p.transition_frames = transition->frames(model.fps());
   if (control) {
     const bpc::Mat ref = model.load_bvh_features(*control);
