@@ -18,6 +18,9 @@ if [ -d "$data" ]; then
   OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.realism --bpc build/bpc --model data/model \
     --src "$data" --out docs/realism.md
   include+=(docs/realism.md)
+  # issue 14: the same measures on 2,000-frame motions, piece by piece (its own page, linked from long_motion.md)
+  OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.realism --bpc build/bpc --model data/model \
+    --src "$data" --long 2000 --out docs/realism_long.md
 else
   echo "reproduce_results: no BVH data in $data (set BPC_DATA): realism report skipped" >&2
 fi

@@ -25,7 +25,7 @@ bpc_cli_test(authoring_frames_limit 1 "n_frames 20001 is outside \\[1, 20000\\]"
   "${_g}|--text|a person walks|--frames|20001|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_overlap_too_long 1 "overlap_frames 120 is more than half a window \\(96 frames"
   "${_g}|--text|a person walks|--frames|400|--overlap|120|--out|${_ao}/x.bvh")
-bpc_cli_test(authoring_timeline 0 "generated 260 frames .*segments at frames 0 100 160"
+bpc_cli_test(authoring_timeline 0 "generated 260 frames .*segments at frames 0 104 160"
   "${_g}|--timeline|0:walks forward%SEMI% 5s:waves with the right hand%SEMI% 8s:runs|--out|${_ao}/timeline.bvh"
   -DEXISTS=${_ao}/timeline.bvh)
 bpc_cli_test(authoring_timeline_frames 0 "generated 300 frames .*segments at frames 0 40"
@@ -49,7 +49,7 @@ bpc_cli_test(authoring_timeline_unknown 1 "text 'qwerty': no word is known"
 bpc_cli_test(authoring_text_and_timeline 2 "give --text or --timeline, not both"
   "${_g}|--text|walks|--timeline|0:walks|--out|${_ao}/x.bvh")
 
-bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 100"
+bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 104"
   "${_g}|--text|a person walks forward and then waves|--out|${_ao}/then.bvh")
 bpc_cli_test(authoring_then_no_split 0 "^warning: unknown words ignored as <unk>: then\ngenerated 120 frames \\(lcm, 1 step, seed 0\\)"
   "${_g}|--text|a person walks forward and then waves|--no-split|--out|${_ao}/then1.bvh")

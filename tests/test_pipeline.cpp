@@ -8,6 +8,7 @@
 // extractor on the C++-generated motion, so it gets 1e-3.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdio>
@@ -535,6 +536,49 @@ TEST(Pipeline, LongMotionWithControlAndCancel) {
   EXPECT_EQ((ctx.last().features - m.features).cwiseAbs().maxCoeff(), 0.0f);  // the previous motion stays
 }
 
+// The windowed generation against its Python reference (bpc_ref.windowed, golden e2e_windowed): the window plans
+// exactly, the features (every frame, every 8th column) within kTolE2E, for a long motion, a timeline, DDIM, a
+// continuation and a prefix continued by a timeline.
+TEST(Pipeline, WindowedMatchesPython) {
+  const Model& model = fpt_model();
+  const Golden g("e2e_windowed");
+  const std::vector<std::int64_t> cols = g.z.at("in.columns").values<std::int64_t>();
+  const char* texts[] = {kText, "A Person WALKS forward, slowly!", "a person moonwalks around"};
+  Context ctx(model);
+  auto check = [&](const std::string& name, GenerateParams p) {
+    SCOPED_TRACE(name);
+    const std::vector<std::int64_t> ref_plan = g.z.at("plan." + name).values<std::int64_t>();
+    const std::vector<WindowPlan> plan = model.plan_windows(p);
+    ASSERT_EQ(plan.size() * 5, ref_plan.size());
+    for (size_t w = 0; w < plan.size(); ++w) {
+      const WindowPlan& x = plan[w];
+      EXPECT_EQ((std::vector<std::int64_t>{x.start, x.frames, x.overlap, x.inpainted, x.segment}),
+                std::vector<std::int64_t>(ref_plan.begin() + 5 * w, ref_plan.begin() + 5 * w + 5));
+    }
+    const Mat f = ctx.generate_features(p).features_norm;
+    Mat sub(f.rows(), static_cast<Eigen::Index>(cols.size()));
+    for (size_t c = 0; c < cols.size(); ++c) sub.col(static_cast<Eigen::Index>(c)) = f.col(cols[c]);
+    expect_close(sub, g, name, kTolE2E);
+  };
+  GenerateParams p = params(SamplerKind::LCM, 2, 150, 5);
+  check("lcm2_150", p);
+  p = params(SamplerKind::Flow, 3, 200, 3);
+  p.guidance = 2.0;
+  p.text.clear();
+  p.timeline = {{0, texts[0], {}}, {70, texts[1], {}}, {130, texts[2], {}}};
+  check("flow3_timeline_200", p);
+  p = params(SamplerKind::DDIM, 10, 100, 9);
+  p.text = texts[1];
+  check("ddim10_100", p);
+  p = params(SamplerKind::LCM, 1, 150, 11);
+  p.text = texts[1];
+  p.prefix = g.in("prefix");
+  check("lcm1_prefix_150", p);
+  p.text.clear();
+  p.timeline = {{0, texts[1], {}}, {100, texts[2], {}}};
+  check("lcm1_prefix_timeline_150", p);
+}
+
 // Continuing a given motion: the result starts with the prefix, the first window inpaints its last tokens.
 TEST(Pipeline, PrefixContinuesAMotion) {
   const Model& model = fpt_model();
@@ -581,8 +625,9 @@ TEST(Pipeline, PrefixContinuesAMotion) {
   EXPECT_EQ(tplan[0].overlap, plan[0].overlap);
   EXPECT_EQ(tplan[0].inpainted, plan[0].inpainted);
   EXPECT_EQ(tplan[0].segment, 0);
-  EXPECT_EQ(tplan.back().segment, 1);
-  EXPECT_EQ(tplan.back().start, 96 - 16);  // segment 1 from the start of its transition (32 frames centred on 96)
+  const auto seg1 = std::find_if(tplan.begin(), tplan.end(), [](const WindowPlan& w) { return w.segment == 1; });
+  ASSERT_NE(seg1, tplan.end());
+  EXPECT_EQ(seg1->start, 96 - 16);  // segment 1 from the start of its transition (32 frames centred on 96)
   const Motion tm = ctx.generate_features(t);
   ASSERT_EQ(tm.n_frames(), 150);
   EXPECT_EQ((tm.features_norm.topRows(32) - pn.topRows(32)).cwiseAbs().maxCoeff(), 0.0f);

@@ -15,9 +15,11 @@
                    sets vae time_aligned + frames_per_token 16 (n_latent 4 = ceil(64 / 16)) and the ControlNets'
                    phase_encoder frames_per_token 16 (fpt_model_json); lcm 2 steps at 8 frames (1 token), flow 3
                    steps + control strength 0.5 at 17 (2 tokens), ddim default at 33 (3 tokens)
+     e2e_windowed  windowed generations on that fpt model (bpc_ref.windowed; goldens_windowed): a long motion, a
+                   timeline, DDIM, a continuation of a prefix, a prefix continued by a timeline, with their plans
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden_e2e [--model-out data/test_model] [--golden-out data/golden]
-        [--only-fpt]   (e2e_fpt.npz alone, from the existing data/test_model)
+        [--only-fpt]   (e2e_fpt.npz and e2e_windowed.npz alone, from the existing data/test_model)
 """
 import argparse
 import json
@@ -197,8 +199,47 @@ def goldens_fpt(model_dir, out_dir):
                   "out.ddim_33": f64(m.generate(emb, 33, 5, "ddim")),
                   "out.flow3_s05_17": f64(m.generate(emb, 17, 7, "flow", steps=3, guidance=2.0, phase=phase,
                                                      strength=0.5))}
+        goldens_windowed(m, out_dir)
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "e2e_fpt.npz")
+    np.savez_compressed(path, **arrays)
+    print("wrote %s (%.1f KB)" % (path, os.path.getsize(path) / 1e3))
+
+
+WINDOWED_COLUMN_STEP = 8
+
+
+def _plan_array(plan):
+    return np.array([[w.start, w.frames, w.overlap, w.inpainted, w.segment] for w in plan], dtype=np.int64)
+
+
+def goldens_windowed(m, out_dir):
+    """e2e_windowed.npz: windowed generations (bpc_ref.windowed) on the fpt model `m` (64-frame windows of 16-frame
+    tokens): one text over 150 frames (LCM 2 steps), a 3-segment timeline (flow 3 steps, guidance 2), DDIM 10
+    steps over 100 frames, a continuation of a 70-frame prefix (LCM 1 step) and the same prefix continued by a
+    2-segment timeline; each with its window plan [start, frames, overlap, inpainted, segment]. The outputs keep
+    every frame and every WINDOWED_COLUMN_STEP-th feature column (in.columns), to keep the file small."""
+    from .windowed import generate_windowed
+    embs = [m.embed(t) for t in TEXTS]
+    cols = np.arange(0, m.mean.shape[0], WINDOWED_COLUMN_STEP)
+    arrays = {"in.columns": cols.astype(np.int64)}
+
+    def case(name, **kw):
+        x, plan = generate_windowed(m, **kw)
+        arrays["out." + name] = f64(x[:, cols])
+        arrays["plan." + name] = _plan_array(plan)
+        return x
+
+    one = case("lcm2_150", embs=embs[:1], n_frames=150, seed=5, sampler="lcm", steps=2)
+    case("flow3_timeline_200", embs=embs, n_frames=200, seed=3, sampler="flow", steps=3, guidance=2.0,
+         starts=[0, 70, 130])
+    case("ddim10_100", embs=embs[1:2], n_frames=100, seed=9, sampler="ddim", steps=10)
+    prefix = m.denormalise(one[:70]).float()  # float32, as a caller passes it
+    arrays["in.prefix"] = f32(prefix)
+    case("lcm1_prefix_150", embs=embs[1:2], n_frames=150, seed=11, sampler="lcm", steps=1, prefix=prefix.double())
+    case("lcm1_prefix_timeline_150", embs=embs[1:], n_frames=150, seed=11, sampler="lcm", steps=1,
+         prefix=prefix.double(), starts=[0, 100])
+    path = os.path.join(out_dir, "e2e_windowed.npz")
     np.savez_compressed(path, **arrays)
     print("wrote %s (%.1f KB)" % (path, os.path.getsize(path) / 1e3))
 

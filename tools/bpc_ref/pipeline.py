@@ -105,25 +105,55 @@ class Model:
     @torch.no_grad()
     def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None):
         """emb [text_dim]; phase: manifold [n_frames, D] or None. Returns normalised features [T, nfeats]."""
+        n = self.vae.tokens_for(n_frames)
+        control = None
+        if phase is not None:
+            if phase.shape[0] != n_frames:
+                raise ValueError("control phase has %d frames, generating %d" % (phase.shape[0], n_frames))
+            control = self.control_embedding(sampler, phase)
+        z = self.sample_latent(emb, n, Rng(seed), sampler, steps, guidance, control, strength)
+        z = z * self.latent_std[:n] + self.latent_mean[:n]
+        return self.vae.decode(z, n_frames)[0]
+
+    def control_embedding(self, sampler, phase):
+        """The Phase ControlNet's control embedding of manifold `phase` [T, D] for `sampler`."""
+        kind = {"ddim": "ddpm"}.get(sampler, sampler)
+        if kind not in self.controlnets:
+            raise ValueError("the model has no Phase ControlNet for the %s sampler" % sampler)
+        cn = self.controlnets[kind]
+        return cn.control_embedding(phase.to(self.dtype)[None], torch.tensor([phase.shape[0]]))
+
+    @torch.no_grad()
+    def sample_latent(self, emb, n, rng, sampler="lcm", steps=None, guidance=None, control=None, strength=None,
+                      inpaint=None):
+        """One sampler run: z_T = rng.normal(n * latent_dim) [1, n, ld] (then LCM's re-noisings from the same rng)
+        -> the normalised latent [1, n, ld]. control: from control_embedding (or None). inpaint = known [k, ld]
+        (normalised latent): rows [0, k) of every denoiser input are `known` noised to the call's level with
+        eps = z_T's rows [0, k) (DDPM: sqrt(abar_t) known + sqrt(1 - abar_t) eps; flow: (1 - t) known + t eps),
+        and `known` after the last step (the windowed generation's latent inpainting)."""
         s = self.meta["sampling"]
-        n, ld = self.vae.tokens_for(n_frames), self.vae.cfg["latent_dim"]
-        rng = Rng(seed)
+        ld = self.vae.cfg["latent_dim"]
         z = torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld)
         emb = emb.to(self.dtype)[None]
         zero = torch.zeros_like(emb)
         strength = s["control_strength"] if strength is None else strength
         kind = {"ddim": "ddpm"}.get(sampler, sampler)
         den = self.denoisers[kind]
-        cn = None
-        if phase is not None:
-            if kind not in self.controlnets:
-                raise ValueError("the model has no Phase ControlNet for the %s sampler" % sampler)
-            if phase.shape[0] != n_frames:
-                raise ValueError("control phase has %d frames, generating %d" % (phase.shape[0], n_frames))
-            cn = self.controlnets[kind]
-            control = cn.control_embedding(phase.to(self.dtype)[None], torch.tensor([n_frames]))
+        cn = self.controlnets[kind] if control is not None else None
+        if inpaint is not None:
+            known = inpaint.to(self.dtype)
+            k = known.shape[0]
+            eps = z[0, :k].clone()
 
-        def predict(zz, tval, text_emb, w=None):
+        def predict(zz, tval, text_emb, w=None, level=None):
+            if inpaint is not None and k > 0:  # level: t of the noise level (DDPM timestep, or flow t in [0, 1])
+                if sampler == "flow":
+                    a, b = 1.0 - level, level
+                else:
+                    ab = self.schedule.abar(int(round(level))).item()
+                    a, b = ab ** 0.5, (1.0 - ab) ** 0.5
+                zz = zz.clone()
+                zz[0, :k] = a * known + b * eps
             tt = torch.tensor([float(tval)], dtype=self.dtype)
             wt = None if w is None else torch.tensor([float(w)], dtype=self.dtype)
             res = None if cn is None else cn(zz, tt, text_emb, control, guidance=wt, strength=strength)
@@ -134,19 +164,22 @@ class Model:
             w = s["lcm_guidance"] if guidance is None else guidance
             ts = self.meta["schedule"]["lcm_timesteps"][str(steps)]
             noises = [torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld) for _ in ts[1:]]
-            z = lcm_sample(lambda zz, t: predict(zz, t, emb, w), z, self.schedule, ts, noises)
+            z = lcm_sample(lambda zz, t: predict(zz, t, emb, w, level=t), z, self.schedule, ts, noises)
         elif sampler == "ddim":
             g = s["ddim_guidance"] if guidance is None else guidance
-            z = ddim_sample(lambda zz, t, c: predict(zz, t, emb if c else zero), z, self.schedule,
+            z = ddim_sample(lambda zz, t, c: predict(zz, t, emb if c else zero, level=t), z, self.schedule,
                             steps or s["ddim_steps"], g)
         elif sampler == "flow":
             g = s["flow_guidance"] if guidance is None else guidance
             scale = self.meta["schedule"]["flow_time_scale"]
-            z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero), z, steps or s["flow_steps"], g)
+            z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero, level=t), z,
+                            steps or s["flow_steps"], g)
         else:
             raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
-        z = z * self.latent_std[:n] + self.latent_mean[:n]
-        return self.vae.decode(z, n_frames)[0]
+        if inpaint is not None and k > 0:
+            z = z.clone()
+            z[0, :k] = known
+        return z
 
     def denormalise(self, feats_norm):
         return feats_norm * self.std + self.mean

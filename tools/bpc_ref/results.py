@@ -15,6 +15,10 @@ All on the TEST split (no number is computed on the training split):
  4. Locality: how much the unedited parts change when one part is edited.
  5. Wall time of every piece.
 
+--include appends reports written by other scripts (realism, extractor check, long motions) verbatim between
+markers; `--refresh-includes --include ...` replaces just those in an existing --out page (its computed
+tables kept) when only the reports changed.
+
 Work files (generated motions, per-clip references) go to --work (default runs/results, gitignored) and are
 deleted after use unless --keep. Figures go next to --out in figures/.
 """
@@ -753,10 +757,7 @@ class Results:
                     ch = {q: np.mean([c[q] for c in fr["seed"]]) for q in PARTS}
                     L += ["| (none) | new seed, no edit | " + " | ".join(num(ch[q]) for q in PARTS) + " | - |"]
                 L += [""]
-        for frag in self.a.include:  # reports written by other scripts (realism, extractor check), verbatim
-            with open(frag) as f:
-                text = f.read().strip().splitlines()
-            L += [""] + [("#" + line if line.startswith("#") else line) for line in text] + [""]
+        L += included_sections(self.a.include)
         L += ["", "## Wall time", "", "| piece | s |", "|---|---|"]
         for k, v in self.walls.items():
             L += [f"| {k} | {v:.1f} |"]
@@ -921,6 +922,35 @@ def slope(cur: dict) -> float:
     return float(np.polyfit(xs, [cur[x]["mean"] for x in xs], 1)[0])
 
 
+INCLUDE_BEGIN, INCLUDE_END = "<!-- included reports: begin -->", "<!-- included reports: end -->"
+
+
+def included_sections(paths) -> List[str]:
+    """Reports written by other scripts (realism, extractor check, long motions), verbatim with their headings
+    demoted one level, between markers that --refresh-includes finds again."""
+    L = ["", INCLUDE_BEGIN]
+    for frag in paths:
+        with open(frag) as f:
+            text = f.read().strip().splitlines()
+        L += [""] + [("#" + line if line.startswith("#") else line) for line in text] + [""]
+    return L + [INCLUDE_END]
+
+
+def refresh_includes(out_md, paths):
+    """Replaces the included reports of an existing results page by the current files, leaving every
+    computed table as it is (for when only those reports changed: the full run takes ~25 min)."""
+    with open(out_md) as f:
+        text = f.read()
+    if INCLUDE_BEGIN not in text or INCLUDE_END not in text:
+        sys.exit(f"error: {out_md} has no included-report markers (regenerate it with the full run)")
+    head, rest = text.split(INCLUDE_BEGIN, 1)
+    tail = rest.split(INCLUDE_END, 1)[1]
+    body = "\n".join(included_sections(paths)[2:-1])
+    with open(out_md, "w") as f:
+        f.write(head + INCLUDE_BEGIN + "\n" + body + "\n" + INCLUDE_END + tail)
+    log(f"refreshed the included reports of {out_md}: {', '.join(paths)}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bpc_ref.results", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -946,7 +976,11 @@ def main(argv=None):
     ap.add_argument("--keep", action="store_true", help="keep the generated motions in --work")
     ap.add_argument("--include", nargs="*", default=[], help="markdown reports appended as sections (headings "
                     "demoted one level), e.g. docs/realism.md from bpc_ref.realism")
+    ap.add_argument("--refresh-includes", action="store_true", help="only replace the --include reports in an "
+                    "existing --out page (its computed tables are kept as they are)")
     a = ap.parse_args(argv)
+    if a.refresh_includes:
+        return refresh_includes(a.out, a.include)
     import torch
     torch.set_num_threads(1)
     for p, what in ((a.bpc, "--bpc"), (os.path.join(a.model, "model.json"), "--model")):

@@ -589,9 +589,11 @@ int cmd_generate(const Args& a) {
       std::snprintf(buf, sizeof buf, ", seam mismatch %.3f", mean);
       windows += buf;
     }
-    if (!p.timeline.empty()) {
-      windows += ", segments at frames";
-      for (const auto& e : timeline) windows += " " + std::to_string(e.start.frames(model.fps()));
+    if (!p.timeline.empty()) {  // as used: rounded to latent tokens; a segment's first window starts half a
+      windows += ", segments at frames";  // transition (its overlap) before it
+      for (size_t w = 0; w < plan.size(); ++w)
+        if (w == 0 || plan[w].segment != plan[w - 1].segment)
+          windows += " " + std::to_string(w == 0 ? 0 : plan[w].start + plan[w].overlap / 2);
     }
   }
   std::fprintf(stderr, "generated %d frames (%s, %d step%s, seed %llu%s%s)%s%s%s%s%s%s\n", m.n_frames(),
