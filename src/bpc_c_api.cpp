@@ -669,6 +669,23 @@ bpc_status bpc_text_mappings(const bpc_model* model, const char* text, char* out
   });
 }
 
+bpc_status bpc_split_then(const char* text, char* out, size_t capacity, int* n_parts, size_t* size) {
+  BPC_REQUIRE(text, "bpc_split_then", "text");
+  return guarded(BPC_ERR_INVALID_ARGUMENT, [&] {
+    const std::vector<std::string> parts = bpc::split_then(text_from_c(text, "bpc_split_then"));
+    std::string joined;  // each part with its NUL
+    for (const std::string& part : parts) joined.append(part).push_back('\0');
+    if (n_parts) *n_parts = static_cast<int>(parts.size());
+    if (size) *size = joined.size();
+    if (!out) return BPC_OK;
+    if (capacity < joined.size())
+      return set_error(BPC_ERR_BUFFER_TOO_SMALL, "bpc_split_then: needs " + std::to_string(joined.size()) +
+                                                     " bytes, capacity is " + std::to_string(capacity));
+    std::memcpy(out, joined.data(), joined.size());
+    return BPC_OK;
+  });
+}
+
 bpc_status bpc_context_set_threads(bpc_context* ctx, int n_threads) {
   BPC_REQUIRE(ctx, "bpc_context_set_threads", "ctx");
   if (n_threads < 0)

@@ -1,5 +1,6 @@
 /* tests/test_c_authoring.c - issue 14 from C (C99): the word map (bpc_text_read, bpc_text_mappings, a text
- * without known words refused), long motions (2,000 frames), text timelines (bpc_timeline_segment) and the
+ * without known words refused), "then" texts split (bpc_split_then), long motions (2,000 frames), text timelines
+ * (bpc_timeline_segment) and the
  * continuation of a motion (prefix_features, also by a timeline) with the shipped model data/model, and their bad
  * input. */
 #include <stdlib.h>
@@ -46,6 +47,15 @@ int main(void) {
   CHECK(bpc_text_read(model, "123 !!", buf, sizeof buf, NULL, NULL, NULL) == BPC_ERR_INVALID_ARGUMENT);
   CHECK(bpc_text_read(NULL, "a", buf, sizeof buf, NULL, NULL, NULL) == BPC_ERR_INVALID_ARGUMENT);
   CHECK(bpc_text_mappings(model, NULL, buf, sizeof buf, NULL, NULL) == BPC_ERR_INVALID_ARGUMENT);
+
+  /* "then" texts split into a timeline's texts */
+  CHECK(bpc_split_then("A person walks forward and then waves.", buf, sizeof buf, &n, &size) == BPC_OK);
+  CHECK(n == 2 && size == strlen("a person walks forward") + 1 + strlen("waves") + 1);
+  CHECK(strcmp(buf, "a person walks forward") == 0 && strcmp(buf + strlen(buf) + 1, "waves") == 0);
+  CHECK(bpc_split_then("a person waves", NULL, 0, &n, &size) == BPC_OK && n == 1 && size == strlen("a person waves") + 1);
+  CHECK(bpc_split_then("123 !", buf, sizeof buf, &n, &size) == BPC_OK && n == 0 && size == 0);
+  CHECK(bpc_split_then("walks then runs", buf, 5, &n, &size) == BPC_ERR_BUFFER_TOO_SMALL && size == 11);
+  CHECK(bpc_split_then(NULL, buf, sizeof buf, &n, &size) == BPC_ERR_INVALID_ARGUMENT);
 
   bpc_set_log_callback(on_log, NULL);
   p = bpc_generate_default_params();

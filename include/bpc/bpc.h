@@ -308,6 +308,15 @@ BPC_API bpc_status bpc_text_read(const bpc_model* model, const char* text, char*
 BPC_API bpc_status bpc_text_mappings(const bpc_model* model, const char* text, char* out, size_t capacity, int* n,
                                      size_t* size);
 
+/* The parts of `text` joined by the word "then", as a timeline's texts (what `bpc generate --text` does with such
+ * a text): "a person walks forward and then waves" -> "a person walks forward", "waves". Each part is its words
+ * (lower-case a-z) joined by single spaces; an "and" right before "then" and empty parts are dropped; a text
+ * without "then" is one part. The parts are written one after another into out[capacity] (out may be NULL),
+ * each NUL-terminated ("a person walks forward\0waves\0"); *n_parts (nullable) receives their number (0 for a
+ * text without words), *size (nullable) the bytes needed. To generate them, give each part a
+ * bpc_timeline_segment (the CLI starts part i at frame i * n_frames / n_parts). */
+BPC_API bpc_status bpc_split_then(const char* text, char* out, size_t capacity, int* n_parts, size_t* size);
+
 /* OpenMP threads of the calls made with this context (bpc_generate, bpc_embed, bpc_extract_phase): 0 = the
  * OpenMP default ($OMP_NUM_THREADS, else every core), n >= 1 = n threads. Applies to the calling thread
  * during each call only, so contexts on different threads may use different counts. */
