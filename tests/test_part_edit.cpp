@@ -433,6 +433,33 @@ TEST(PartEdit, WholeBodyShiftRetimesEveryRow) {
   }
 }
 
+// Against the Python reference (bpc_ref.part_edit, golden pipeline_part_edit): a synthetic periodic walk edited
+// in A, F and S on arms, legs with the root following, the trunk with the pelvis, frame ramps, periodic
+// continuation and held ends, the whole body; every feature within 1e-4 (scaled).
+TEST(PartEdit, MatchesPython) {
+  const Skeleton& s = skeleton();
+  const test::Golden g("pipeline_part_edit");
+  const Mat in = g.in("features");
+  const std::vector<double> ramp = g.z.at("in.ramp").values<double>();
+  int cases = 0;
+  for (const std::string& key : g.z.names()) {
+    if (key.rfind("in.params.", 0) != 0) continue;
+    const std::string name = key.substr(std::strlen("in.params."));
+    SCOPED_TRACE(name);
+    const std::vector<double> prm = g.z.at(key).values<double>();
+    PartEdit e;
+    for (std::int64_t j : g.z.at("in.joints." + name).values<std::int64_t>()) e.joints.push_back(static_cast<int>(j));
+    e.kind = static_cast<char>(prm[0]);
+    e.value = prm[1];
+    if (prm[2] != 0) e.weight = ramp;
+    e.root_follows = prm[3] != 0;
+    e.period = prm[4];
+    test::expect_close(apply_part_edit(in, s, e), g, name, 1e-4);
+    ++cases;
+  }
+  EXPECT_EQ(cases, 8);
+}
+
 TEST(PartEdit, BadEditsThrow) {
   const Skeleton& s = skeleton();
   const Mat in = features();

@@ -12,6 +12,9 @@ is listed in golden.EXTRA_MODULES):
                         pipeline_phase.json with the edit lists and the parser cases)
     pipeline_skeleton   a SYNTHETIC Bandai-hierarchy BVH (pipeline_synthetic.bvh, 30 fps) -> motion ->
                         features, and features -> positions / rotations (raw case)
+    pipeline_part_edit  kinematic part edits (bpc_ref.part_edit) of a SYNTHETIC periodic walk (FK of sinusoidal
+                        joint rotations): A, F, S on arms, legs (root following), trunk (pelvis), frame ramps,
+                        periodic continuation and held ends, the whole body
 No real motion data and nothing derived from it is written.
 """
 import argparse
@@ -28,7 +31,8 @@ from bpc_ref import schedule as sc
 from bpc_ref.rng import Rng
 
 case = golden.case
-MY_CASES = ["pipeline_rng", "pipeline_schedule", "pipeline_sampler", "pipeline_phase", "pipeline_skeleton"]
+MY_CASES = ["pipeline_rng", "pipeline_schedule", "pipeline_sampler", "pipeline_phase", "pipeline_skeleton",
+            "pipeline_part_edit"]
 
 
 def _i64(u):
@@ -276,6 +280,67 @@ def _skeleton(out_dir):
     # non-canonical features of the raw motion (canonical=False path)
     out["features_raw"] = ft.motion_to_features(pos, rots, skel, canonical=False)
     golden.save(out_dir, "pipeline_skeleton", out)
+
+
+# ------------------------------------------------------------------------------------------ part edit
+def synthetic_walk_features(skel, T=97, period=24.0):
+    """Features [T - 1, D] of a SYNTHETIC periodic walk-like motion: limbs swinging about x with `period`
+    frames (arms against legs), knees / elbows bending twice per cycle, a pelvis bob and tilt, the spine
+    swaying, the root walking forward at 1.2 m/s while turning slowly. Built by FK, no real data."""
+    from bpc_ref import features as ft
+    t = np.arange(T)
+    ph = 2 * np.pi * t / period
+
+    def rx(a):
+        c, s = np.cos(a), np.sin(a)
+        o, z = np.ones_like(a), np.zeros_like(a)
+        return np.stack([o, z, z, z, c, -s, z, s, c], -1).reshape(a.shape + (3, 3))
+
+    rots = np.repeat(np.eye(3)[None, None], T, 0).repeat(skel.n_joints, 1)
+    n = skel.names.index
+    swing = {"UpperLeg_L": 0.45, "UpperLeg_R": -0.45, "UpperArm_L": -0.35, "UpperArm_R": 0.35}
+    for name, amp in swing.items():
+        rots[:, n(name)] = rx(amp * np.sin(ph))
+    for name, amp, off in (("LowerLeg_L", 0.4, 0.0), ("LowerLeg_R", 0.4, np.pi), ("LowerArm_L", 0.25, 0.5),
+                           ("LowerArm_R", 0.25, np.pi + 0.5), ("Foot_L", 0.2, 1.0), ("Foot_R", 0.2, np.pi + 1.0)):
+        rots[:, n(name)] = rx(amp * (1 - np.cos(ph + off)))
+    rots[:, n("Spine")] = ft.rot_y(0.08 * np.sin(ph))
+    rots[:, n("Chest")] = rx(0.05 * np.sin(2 * ph))
+    rots[:, 0] = ft.rot_y(0.004 * t) @ rx(0.06 + 0.03 * np.sin(2 * ph))
+    root = np.stack([np.zeros(T), 0.93 + 0.02 * np.cos(2 * ph), np.zeros(T)], -1)
+    for k in range(1, T):  # forward along the heading, 0.06 m per frame (20 fps)
+        root[k, [0, 2]] = root[k - 1, [0, 2]] + 0.06 * np.array([np.sin(0.004 * k), np.cos(0.004 * k)])
+    return ft.motion_to_features(ft.fk(skel, root, rots), rots, skel)
+
+
+PART_EDIT_CASES = [  # (name, part, kind, value, weight ramp, root_follows, period)
+    ("A15_left_up", "left_up", "A", 1.5, False, False, 0.0),
+    ("A05_trunk_ramp", "trunk", "A", 0.5, True, False, 0.0),
+    ("A13_legs_root", "legs", "A", 1.3, False, True, 0.0),
+    ("F05_legs_root", "legs", "F", 0.5, False, True, 24.0),
+    ("F15_right_up_hold", "right_up", "F", 1.5, False, False, 0.0),
+    ("S6_right_up", "right_up", "S", 6.0, False, False, 24.0),
+    ("Sm4_trunk_ramp", "trunk", "S", -4.0, True, False, 24.0),
+    ("F075_all", "all", "F", 0.75, False, False, 24.0),
+]
+
+
+@case("pipeline_part_edit")
+def _part_edit():
+    from bpc_ref.part_edit import PartEdit, apply_part_edit
+    from bpc_ref.skeleton import load_skeleton
+    skel = load_skeleton()
+    F = synthetic_walk_features(skel)
+    T = F.shape[0]
+    ramp = np.clip((np.arange(T) - 20) / 30.0, 0.0, 1.0)  # 0 before frame 20, 1 from frame 50
+    out = {"in.features": F, "in.ramp": ramp}
+    for name, part, kind, value, use_ramp, follows, period in PART_EDIT_CASES:
+        e = PartEdit(list(skel.part(part)), kind, value, ramp if use_ramp else None, follows, period)
+        out["in.joints." + name] = np.array(e.joints, dtype=np.int64)
+        # [kind (character code), value, ramp weights (0 / 1), root follows (0 / 1), period]
+        out["in.params." + name] = np.array([ord(kind), value, use_ramp, follows, period], dtype=np.float64)
+        out["out." + name] = apply_part_edit(F, skel, e).astype(np.float32)  # what C++ returns; keeps the file small
+    return out
 
 
 def main():
