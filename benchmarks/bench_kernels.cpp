@@ -4,6 +4,8 @@
 //   ./build/bench_kernels --benchmark_min_time=0.05
 #include <benchmark/benchmark.h>
 
+#include <vector>
+
 #include "bpc/nn/nn.hpp"
 
 using namespace bpc;
@@ -29,7 +31,7 @@ double skip_flops(double t, double tk, bool decoder) {
   return kLayers * layer_flops(t, tk, decoder) + (kLayers - 1) / 2 * 2 * t * 2 * kD * kD;
 }
 
-// Eigen sgemm at the shapes that dominate the pipeline: the machine's reference rate.
+// Eigen sgemm (packs both operands on every product) at the shapes that dominate the pipeline.
 void BM_SgemmEigen(benchmark::State& state) {
   const Eigen::Index m = state.range(0), k = state.range(1), n = state.range(2);
   Mat a = Mat::Random(m, k), b = Mat::Random(k, n), c(m, n);
@@ -39,7 +41,81 @@ void BM_SgemmEigen(benchmark::State& state) {
   }
   set_flops(state, 2.0 * m * k * n);
 }
-BENCHMARK(BM_SgemmEigen)->Args({256, 1024, 256})->Args({196, 256, 1024})->Args({196, 1024, 256})->Args({18, 256, 1024});
+// The pipeline's product shapes {rows, K, N}: the VAE decoder's 196 frames (qkv, out_proj, linear1, linear2),
+// the denoiser / ControlNet's 18 tokens, the 16-token memory's k|v projection, and the 256 x 1024 x 256 shape.
+void pipeline_shapes(benchmark::internal::Benchmark* b) {
+  for (auto s : std::vector<std::vector<std::int64_t>>{{196, 256, 768}, {196, 256, 256}, {196, 256, 1024},
+                                                       {196, 1024, 256}, {18, 256, 768}, {18, 256, 1024},
+                                                       {18, 1024, 256}, {16, 256, 512}, {256, 1024, 256}})
+    b->Args(s);
+}
+BENCHMARK(BM_SgemmEigen)->Apply(pipeline_shapes);
+
+// bpc's GEMM (nn/gemm.hpp) on a weight packed once, at the same shapes; threads as in the pipeline.
+void BM_GemmPacked(benchmark::State& state) {
+  const std::int64_t m = state.range(0), k = state.range(1), n = state.range(2);
+  const Mat a = Mat::Random(m, k);
+  const PackedWeight w(Mat::Random(k, n));
+  Mat c(m, n);
+  for (auto _ : state) {
+    gemm_packed(rows_of(a), m, w.view(), nullptr, c.data(), c.outerStride());
+    benchmark::DoNotOptimize(c.data());
+  }
+  set_flops(state, 2.0 * m * k * n);
+}
+BENCHMARK(BM_GemmPacked)->Apply(pipeline_shapes);
+
+// The attention core of one head (dh 64) of the 196-frame decoder on bpc's GEMM, the small operand packed per
+// call as MultiheadAttention does: scores = q k^T [196, 196] (arg 0) and ctx = scores v [196, 64] (arg 1).
+void BM_AttentionCoreHead(benchmark::State& state) {
+  const bool av = state.range(0) != 0;
+  const std::int64_t t = kFrames, dh = kD / kHeads;
+  const Mat q = Mat::Random(t, dh), k = Mat::Random(t, dh), p = Mat::Random(t, t);
+  std::vector<float> buf;
+  Mat c(t, av ? dh : t);
+  for (auto _ : state) {
+    const PanelsView b = av ? pack_panels(k.data(), dh, t, dh, false, buf) : pack_panels(k.data(), dh, dh, t, true, buf);
+    gemm_packed(av ? rows_of(p) : rows_of(q), t, b, nullptr, c.data(), c.outerStride());
+    benchmark::DoNotOptimize(c.data());
+  }
+  set_flops(state, 2.0 * t * t * dh);
+  state.SetLabel(av ? "scores v" : "q k^T");
+}
+BENCHMARK(BM_AttentionCoreHead)->Arg(0)->Arg(1);
+
+// The machine's peak FMA rate on one thread: independent FMA chains on registers (enough of them to cover the
+// FMA latency times the FMA ports), no memory traffic. The GEMM figures above are reported as % of this.
+void BM_PeakFma(benchmark::State& state) {
+  constexpr int kChains = 16;
+#if defined(__AVX512F__)
+  using V = __m512;
+  constexpr int kLanes = 16;
+  auto fma = [](V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); };
+  auto splat = [](float f) { return _mm512_set1_ps(f); };
+#elif defined(__AVX2__) && defined(__FMA__)
+  using V = __m256;
+  constexpr int kLanes = 8;
+  auto fma = [](V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); };
+  auto splat = [](float f) { return _mm256_set1_ps(f); };
+#else
+  state.SkipWithError("no AVX-512 / AVX2+FMA");
+  return;
+#endif
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+  constexpr std::int64_t kSteps = 1 << 16;
+  V acc[kChains];
+  for (int i = 0; i < kChains; ++i) acc[i] = splat(0.001f * i);
+  const V mul = splat(0.999f), add = splat(0.0001f);
+  for (auto _ : state) {
+    for (std::int64_t s = 0; s < kSteps; ++s) {
+      for (int i = 0; i < kChains; ++i) acc[i] = fma(acc[i], mul, add);
+    }
+  }
+  for (int i = 0; i < kChains; ++i) benchmark::DoNotOptimize(acc[i]);
+  set_flops(state, 2.0 * kLanes * kChains * kSteps);
+#endif
+}
+BENCHMARK(BM_PeakFma);
 
 void BM_Linear(benchmark::State& state) {
   const std::int64_t t = state.range(0), in = state.range(1), out = state.range(2);

@@ -73,14 +73,13 @@ class PhaseControlNet {
     ws.zc.resize(z.rows(), dc.latent_dim);
     ws.zc = z + control;
     if (out.size() != blocks_.size()) out.resize(blocks_.size());
-    nn::serial([&] {  // n + 2 tokens: single-threaded (nn/parallel.hpp)
-      trunk_.trunk(ws.zc, timestep, text_emb, guidance, ws.blocks, ws.trunk);
-      const float s = static_cast<float>(strength);
-      for (size_t l = 0; l < blocks_.size(); ++l) {
-        blocks_[l].forward(ws.blocks[l], out[l]);
-        if (s != 1.0f) out[l] *= s;
-      }
-    });
+    // n + 2 tokens: threads as in Denoiser::forward.
+    trunk_.trunk(ws.zc, timestep, text_emb, guidance, ws.blocks, ws.trunk);
+    const float s = static_cast<float>(strength);
+    for (size_t l = 0; l < blocks_.size(); ++l) {
+      blocks_[l].forward(ws.blocks[l], out[l]);
+      if (s != 1.0f) out[l] *= s;
+    }
   }
 
   const ControlNetConfig& config() const { return c_; }

@@ -59,22 +59,19 @@ class Denoiser {
   void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
                const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
     BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
-    // A few dozen tokens: single-threaded (threads would only synchronise; see nn/parallel.hpp).
-    nn::serial([&] {
-      tokens(z, timestep, text_emb, guidance, ws);
-      transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
-      latent_post_.forward(ws.x.topRows(z.rows()), out);
-    });
+    // A few dozen tokens: the large products split their output columns between the threads, the small ones
+    // stay on this thread (nn/gemm.hpp).
+    tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
+    latent_post_.forward(ws.x.topRows(z.rows()), out);
   }
 
   /// The transformer's n_layers block outputs [n + 2, d] (ControlNet trunk; the final norm, when
   /// there is one, is not part of the blocks).
   void trunk(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
              std::vector<Mat>& blocks, Workspace& ws) const {
-    nn::serial([&] {
-      tokens(z, timestep, text_emb, guidance, ws);
-      transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
-    });
+    tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
   }
 
   /// The input tokens into ws.x [n + 2, d], n = z.rows() (models.Denoiser.tokens).

@@ -12,11 +12,15 @@
 
 namespace bpc::nn {
 
-/// Exact GELU, x * Phi(x) = 0.5 x (1 + erf(x / sqrt 2)) (PyTorch's default, not the tanh form). In place.
-inline void gelu_(Mat& x) {
-  auto a = x.array();
+/// Exact GELU, x * Phi(x) = 0.5 x (1 + erf(x / sqrt 2)) (PyTorch's default, not the tanh form), in place on
+/// x[0..n). The one definition: gelu_ and the GEMM's GELU epilogue (nn/gemm.hpp) both call it.
+inline void gelu_span_(float* x, Eigen::Index n) {
+  auto a = Eigen::Map<Eigen::ArrayXf>(x, n);
   a = 0.5f * a * (1.0f + (a * static_cast<float>(M_SQRT1_2)).erf());
 }
+
+/// gelu_span_ over every element of x.
+inline void gelu_(Mat& x) { gelu_span_(x.data(), x.size()); }
 
 /// SiLU (swish), x * sigmoid(x) = x / (1 + exp(-x)). In place.
 inline void silu_(Mat& x) {

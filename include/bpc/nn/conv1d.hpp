@@ -3,14 +3,15 @@
 
 #include "bpc/core/tensor.hpp"
 #include "bpc/core/weights.hpp"
+#include "bpc/nn/gemm.hpp"
 
 namespace bpc::nn {
 
 /// PyTorch nn.Conv1d (groups = 1, zero padding) applied to a sequence in bpc's layout: input [T, C_in]
 /// (rows = frames; PyTorch's [C_in, T] transposed), output [T_out, C_out]. Parameters `weight [out, in, k]`,
 /// optional `bias [out]`; WeightMap::take_conv1d converts the weight once to [k * in, out]. forward builds
-/// an im2col matrix [T_out, k * in] (row t = the k input frames it sees, each C_in wide) and does one GEMM,
-/// which Eigen threads over output blocks.
+/// an im2col matrix [T_out, k * in] (row t = the k input frames it sees, each C_in wide) and does one
+/// gemm_packed (the weight is packed at load time; nn/gemm.hpp) with the bias fused.
 class Conv1d {
  public:
   /// Reusable im2col buffer.
@@ -26,7 +27,7 @@ class Conv1d {
     BPC_CHECK(stride >= 1 && dilation >= 1 && padding >= 0 && kernel_size >= 1, "Conv1d '", w.prefix(),
               "': bad geometry (kernel ", kernel_size, ", stride ", stride, ", padding ", padding, ", dilation ",
               dilation, ")");
-    w_ = w.take_conv1d("weight", out_channels, in_channels, kernel_size);
+    w_ = PackedWeight(w.take_conv1d("weight", out_channels, in_channels, kernel_size));
     if (bias) b_ = w.take_vec("bias", out_channels).transpose();
   }
 
@@ -49,8 +50,7 @@ class Conv1d {
       }
     }
     y.resize(t_out, out_);
-    y.noalias() = s.cols * w_;
-    if (b_.size()) y.rowwise() += b_;
+    gemm_packed(rows_of(s.cols), t_out, w_.view(), b_.size() ? b_.data() : nullptr, y.data(), y.outerStride());
   }
 
   std::int64_t in_channels() const { return in_; }
@@ -59,8 +59,8 @@ class Conv1d {
 
  private:
   std::int64_t in_ = 0, out_ = 0, k_ = 1, stride_ = 1, pad_ = 0, dil_ = 1;
-  Mat w_;     // [k * in, out]
-  RowVec b_;  // [out] or empty
+  PackedWeight w_;  // [k * in, out], packed
+  RowVec b_;        // [out] or empty
 };
 
 }  // namespace bpc::nn

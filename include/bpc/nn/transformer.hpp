@@ -21,12 +21,15 @@ namespace bpc::nn {
 /// Parameter names as bpc_ref.nn.EncoderLayer / DecoderLayer.
 class TransformerLayer {
  public:
-  /// Buffers shared by every layer of a stack (one call at a time).
+  /// Per-thread buffers of the row-block calls (SkipTransformer's row-parallel forward).
+  struct RowScratch {
+    MultiheadAttention::RowScratch attn;
+    Mat h;  ///< [n, ff] feed-forward hidden of the block
+  };
+  /// Buffers of forward_ (one call at a time).
   struct Scratch {
-    MultiheadAttention::Scratch attn;   ///< self-attention buffers
-    MultiheadAttention::Scratch cross;  ///< cross-attention buffers (separate: other shapes, no re-allocation)
-    Mat a;  ///< [T, d] sub-layer output
-    Mat h;  ///< [T, ff] feed-forward hidden
+    Mat qkv;       ///< [T, qkv_cols()] self-attention projections
+    RowScratch rows;
   };
 
   TransformerLayer() = default;
@@ -46,56 +49,45 @@ class TransformerLayer {
 
   /// Runs the layer on x [T, d] in place. `memory` [Tk, d] is required by decoder layers and ignored by
   /// encoder layers; masks are nullable (nonzero = padded): `key_padding_mask` over x's rows,
-  /// `memory_key_padding_mask` over memory's rows.
+  /// `memory_key_padding_mask` over memory's rows. The row-block steps below on all rows at once.
   void forward_(Mat& x, const Mat* memory, const Mask* key_padding_mask, const Mask* memory_key_padding_mask,
                 Scratch& s) const {
-    self_attn_.self_forward(x, key_padding_mask, s.a, s.attn);
-    x += s.a;
-    norm1_.forward_(x);
-    const LayerNorm* ff_norm = &norm2_;
+    BPC_CHECK(x.rows() > 0 && x.cols() == self_attn_.d_model(), "TransformerLayer: input is [", x.rows(), ", ",
+              x.cols(), "], expected [T > 0, ", self_attn_.d_model(), "]");
+    MultiheadAttention::check_key_padding_mask(key_padding_mask, x.rows(), "key_padding_mask");
     if (decoder_) {
       BPC_CHECK(memory != nullptr, "DecoderLayer: memory is required");
-      cross_attn_.cross_forward(x, *memory, memory_key_padding_mask, s.a, s.cross);
-      x += s.a;
-      norm2_.forward_(x);
-      ff_norm = &norm3_;
+      BPC_CHECK(memory->cols() == x.cols() && memory->rows() > 0, "DecoderLayer: memory is [", memory->rows(), ", ",
+                memory->cols(), "], expected [Tk > 0, ", x.cols(), "]");
+      MultiheadAttention::check_key_padding_mask(memory_key_padding_mask, memory->rows(), "memory_key_padding_mask");
     }
-    linear1_.forward(x, s.h);
-    gelu_(s.h);
-    linear2_.forward(s.h, s.a);
-    x += s.a;
-    ff_norm->forward_(x);
+    s.qkv.resize(x.rows(), qkv_cols());
+    qkv_rows(x, s.qkv, 0, x.rows());
+    rest_rows(x, s.qkv, memory, key_padding_mask, memory_key_padding_mask, 0, x.rows(), s.rows);
   }
 
-  /// Per-thread buffers of the row-block calls (SkipTransformer's row-parallel forward).
-  struct RowScratch {
-    MultiheadAttention::RowScratch attn;
-    Mat a;  ///< [n, d] sub-layer output of the block
-    Mat h;  ///< [n, ff] feed-forward hidden of the block
-  };
-  /// Step 1 of forward_ on rows [r0, r0 + n): their self-attention projections into qkv [T, 3d].
+  /// Columns of the self-attention projection buffer qkv.
+  std::int64_t qkv_cols() const { return self_attn_.qkv_cols(); }
+  /// Step 1 of forward_ on rows [r0, r0 + n): their self-attention projections into qkv [T, qkv_cols()].
   void qkv_rows(const Mat& x, Mat& qkv, Eigen::Index r0, Eigen::Index n) const {
     self_attn_.self_qkv_rows(x, qkv, r0, n);
   }
   /// Step 2 (after every row's qkv is ready): the rest of the layer for rows [r0, r0 + n) of x, in place.
-  /// Shapes and masks must have been validated (SkipTransformer::forward_ does).
+  /// Shapes and masks must have been validated (forward_ and SkipTransformer::forward_ do). The residual
+  /// adds and the GELU are the GEMMs' epilogues (out projections and linear2 add into x; linear1 applies GELU).
   void rest_rows(Mat& x, const Mat& qkv, const Mat* memory, const Mask* key_padding_mask,
                  const Mask* memory_key_padding_mask, Eigen::Index r0, Eigen::Index n, RowScratch& s) const {
     auto xr = x.middleRows(r0, n);
-    self_attn_.self_attend_rows(qkv, r0, n, key_padding_mask, s.a, s.attn);
-    xr += s.a;
+    self_attn_.self_attend_rows(qkv, r0, n, key_padding_mask, xr, s.attn, Epilogue::kAdd);
     norm1_.forward_rows_(x, r0, n);
     const LayerNorm* ff_norm = &norm2_;
     if (decoder_) {
-      cross_attn_.cross_rows(xr, *memory, memory_key_padding_mask, s.a, s.attn);
-      xr += s.a;
+      cross_attn_.cross_rows(xr, *memory, memory_key_padding_mask, xr, s.attn, Epilogue::kAdd);
       norm2_.forward_rows_(x, r0, n);
       ff_norm = &norm3_;
     }
-    linear1_.forward(xr, s.h);
-    gelu_(s.h);
-    linear2_.forward(s.h, s.a);
-    xr += s.a;
+    linear1_.forward(xr, s.h, Epilogue::kGelu);
+    linear2_.forward_into(s.h, xr, Epilogue::kAdd);
     ff_norm->forward_rows_(x, r0, n);
   }
 
@@ -141,10 +133,9 @@ class SkipTransformer {
  public:
   /// Buffers for one forward at a time (per thread / per context).
   struct Scratch {
-    TransformerLayer::Scratch layer;  ///< (TransformerLayer::forward_ callers; unused by forward_)
     std::vector<Mat> skips;  ///< the skip stack, (n_layers - 1) / 2 entries [T, d]
-    Mat fused;               ///< (unused since the row-parallel forward)
-    Mat qkv[2];              ///< [T, 3d] self-attention projections, alternating between layers
+    Mat qkv[2];              ///< [T, qkv_cols] self-attention projections, alternating between layers
+    Mat a;                   ///< [T, d] skip-linear output
     std::vector<TransformerLayer::RowScratch> rows;  ///< one per thread
   };
 
@@ -187,14 +178,7 @@ class SkipTransformer {
     const Eigen::Index T = x.rows(), d = cfg_.d_model;
     BPC_CHECK(T > 0, "SkipTransformer: empty input");
     // Everything that can fail is checked here: nothing may throw inside the parallel region.
-    auto check_mask = [](const Mask* m, Eigen::Index n, const char* what) {
-      if (!m) return;
-      BPC_CHECK(static_cast<Eigen::Index>(m->size()) == n, "SkipTransformer: ", what, " has ", m->size(),
-                " entries for ", n, " keys");
-      bool any = false;
-      for (auto v : *m) any |= (v == 0);
-      BPC_CHECK(any, "SkipTransformer: every key of the ", what, " is masked");
-    };
+    const auto check_mask = MultiheadAttention::check_key_padding_mask;
     check_mask(key_padding_mask, T, "key_padding_mask");
     if (cfg_.decoder) {
       BPC_CHECK(memory != nullptr, "DecoderLayer: memory is required");
@@ -207,10 +191,13 @@ class SkipTransformer {
       for (Mat& b : *blocks) b.resize(T, d);
     if (s.skips.size() != input_.size()) s.skips.resize(input_.size());
     for (Mat& m : s.skips) m.resize(T, d);
-    for (Mat& m : s.qkv) m.resize(T, 3 * d);
+    for (Mat& m : s.qkv) m.resize(T, middle_.qkv_cols());
+    s.a.resize(T, d);
     // Row-parallel: thread i owns rows [i T / n, (i + 1) T / n) of every block; rows only meet in attention,
     // so one barrier per layer (after the qkv projections, double-buffered across layers) is all the
-    // synchronisation. Products inside run single-threaded (parallel.hpp).
+    // synchronisation; products inside run single-threaded (inside a parallel region). Too few rows for that
+    // (the 18-token denoiser): one thread runs the stack and each large product splits its own output
+    // columns between the threads (nn/gemm.hpp).
     const int want = static_cast<int>(std::max<Eigen::Index>(
         1, std::min<Eigen::Index>(available_threads(), T / kMinRowsPerThread)));
     if (static_cast<int>(s.rows.size()) < want) s.rows.resize(static_cast<size_t>(want));
@@ -235,8 +222,9 @@ class SkipTransformer {
       }
       run_layer(middle_);
       for (size_t i = 0; i < output_.size(); ++i) {
-        linear_[i].forward_concat(x.middleRows(r0, n), s.skips[input_.size() - 1 - i].middleRows(r0, n), rs.a);
-        x.middleRows(r0, n) = rs.a;
+        auto a = s.a.middleRows(r0, n);
+        linear_[i].forward_concat_into(x.middleRows(r0, n), s.skips[input_.size() - 1 - i].middleRows(r0, n), a);
+        x.middleRows(r0, n) = a;
         run_layer(output_[i]);
       }
       if (cfg_.final_norm) norm_.forward_rows_(x, r0, n);
@@ -244,14 +232,11 @@ class SkipTransformer {
 #ifdef _OPENMP
     if (want > 1) {
 #pragma omp parallel num_threads(want)
-      {
-        omp_set_num_threads(1);  // Eigen single-threaded inside (this implicit task's ICV only)
-        body(omp_get_thread_num(), omp_get_num_threads());
-      }
+      body(omp_get_thread_num(), omp_get_num_threads());
       return;
     }
 #endif
-    serial([&] { body(0, 1); });
+    body(0, 1);
   }
 
   const SkipTransformerConfig& config() const { return cfg_; }

@@ -1,0 +1,287 @@
+// bpc/nn/gemm.hpp - bpc's one matrix-product kernel: y = epilogue(x B + bias) with B packed into column
+// panels once (weights at load time, the attention operands per call into a reused buffer).
+//
+// Why not Eigen's product: Eigen packs the right-hand side (the weight) on every product, which was 47 % of
+// the denoiser's time and 55 % of the ControlNet's; with a weight packed once at load time the hot loop only
+// reads it. The activations (the left operand, T <= ~200 rows) are read in place, row-major: the micro-kernel
+// broadcasts one activation at a time against a panel row, so they need no packing.
+//
+// Layout (PackedWeight, pack_panels): B [K, N] is cut into ceil(N / kPanel) column panels of kPanel floats;
+// panel p holds B[k, p kPanel + j] at p K kPanel + k kPanel + j (contiguous along K; columns past N are zero).
+//
+// Micro-kernel: rows are processed in blocks of at most kMaxRows (a block of r rows and one panel keep 2 r
+// accumulator registers); each output element is one chain of FMAs over k = 0..K-1 in order, then + bias,
+// then the epilogue. The chain is the same whatever the block, the thread or the thread count, so results do
+// not depend on how the work is split (threads only ever split independent output tiles, never K).
+//
+// Paths (compile time, bpc builds with -march=native): AVX-512F (panels of 32 = 2 zmm, up to 12 rows: 24
+// accumulators), AVX2 + FMA (panels of 16 = 2 ymm, up to 6 rows), and a portable plain-C++ kernel in the same
+// layout (panels of 16, 4 rows) that the compiler vectorises for whatever it targets.
+#pragma once
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "bpc/core/tensor.hpp"
+#include "bpc/nn/activations.hpp"
+#include "bpc/nn/parallel.hpp"
+
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+#include <immintrin.h>
+#endif
+
+namespace bpc::nn {
+
+#if defined(__AVX512F__)
+inline constexpr int kPanel = 32;    ///< columns per panel (2 zmm)
+inline constexpr int kMaxRows = 12;  ///< rows per micro-tile: 24 zmm accumulators of the 32
+#elif defined(__AVX2__) && defined(__FMA__)
+inline constexpr int kPanel = 16;    // 2 ymm
+inline constexpr int kMaxRows = 6;   // 12 ymm accumulators of the 16
+#else
+inline constexpr int kPanel = 16;
+inline constexpr int kMaxRows = 4;
+#endif
+
+/// What happens to v = (x B)[i, j] + bias[j] before it is written to y[i, j].
+enum class Epilogue {
+  kStore,  ///< y = v
+  kGelu,   ///< y = gelu(v) (exact erf, the same formula as gelu_)
+  kAdd,    ///< y += v (residual connections: y holds the residual; the same rounding as y += (x B + b))
+};
+
+/// A view of a packed right-hand side B [k, n] (panel layout above).
+struct PanelsView {
+  const float* data = nullptr;
+  std::int64_t k = 0, n = 0;
+};
+
+/// Packs B [k, n] (element (r, c) at b[r * ld + c], or at b[c * ld + r] when `transposed`, i.e. B is the
+/// transpose of a row-major [n, k] matrix) into `out` (resized; grows only, so a reused buffer stops
+/// allocating once it has seen the largest shape). Returns the view of the packed panels.
+inline PanelsView pack_panels(const float* b, std::int64_t ld, std::int64_t k, std::int64_t n, bool transposed,
+                              std::vector<float>& out) {
+  const std::int64_t panels = (n + kPanel - 1) / kPanel;
+  const auto size = static_cast<size_t>(panels * k * kPanel);
+  if (out.size() < size) out.resize(size);
+  float* dst = out.data();
+  for (std::int64_t p = 0; p < panels; ++p) {
+    const std::int64_t c0 = p * kPanel, nc = std::min<std::int64_t>(kPanel, n - c0);
+    for (std::int64_t r = 0; r < k; ++r, dst += kPanel) {
+      for (std::int64_t j = 0; j < nc; ++j) dst[j] = transposed ? b[(c0 + j) * ld + r] : b[r * ld + c0 + j];
+      for (std::int64_t j = nc; j < kPanel; ++j) dst[j] = 0.0f;
+    }
+  }
+  return {out.data(), k, n};
+}
+
+/// A weight in kernel layout [in, out] (W^T), packed once at load time.
+class PackedWeight {
+ public:
+  PackedWeight() = default;
+  explicit PackedWeight(const Mat& w_t) : k_(w_t.rows()), n_(w_t.cols()) {
+    pack_panels(w_t.data(), w_t.cols(), k_, n_, false, data_);
+  }
+  PanelsView view() const { return {data_.data(), k_, n_}; }
+  /// Columns [c0, c0 + n) as a packed operand of their own; c0 must start a panel (a multiple of kPanel).
+  PanelsView cols(std::int64_t c0, std::int64_t n) const {
+    BPC_CHECK(c0 % kPanel == 0 && c0 >= 0 && c0 + n <= n_, "PackedWeight::cols: [", c0, ", ", c0 + n,
+              ") is not a panel-aligned column range of ", n_, " columns");
+    return {data_.data() + c0 * k_, k_, n};
+  }
+  std::int64_t rows() const { return k_; }  ///< K (in_features)
+  std::int64_t cols() const { return n_; }  ///< N (out_features)
+
+ private:
+  std::int64_t k_ = 0, n_ = 0;
+  std::vector<float> data_;
+};
+
+/// A row-major left operand: element (r, c) at a[r * ld + c].
+struct RowsView {
+  const float* a = nullptr;
+  std::int64_t ld = 0;
+  std::int64_t k = 0;  ///< columns (the K range this operand covers)
+};
+
+namespace gemm_detail {
+
+// The products bpc runs with fewer FLOPs than this stay on the calling thread: a parallel region costs a few
+// microseconds of fork / barrier, more than half of a product this small.
+inline constexpr double kParallelFlops = 4.0e6;
+
+// Up to two left operands covering consecutive K ranges (forward_concat: cat(a, b) B without the cat).
+struct Lhs {
+  RowsView part[2];
+  int parts = 1;
+};
+
+// Applies the epilogue to row segment v[0..n) of one output row (v already holds x B + bias).
+inline void finish_row(float* y, const float* v, int n, Epilogue ep) {
+  if (ep == Epilogue::kAdd) {
+    for (int j = 0; j < n; ++j) y[j] += v[j];
+  } else {
+    std::copy(v, v + n, y);
+    if (ep == Epilogue::kGelu) gelu_span_(y, n);
+  }
+}
+
+#if defined(__AVX512F__)
+// rows x 32 tile: y[i, c0 .. c0 + nc) for rows r0 .. r0 + ROWS of the left operand, panel `b`.
+template <int ROWS>
+void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc, float* y,
+          std::int64_t ldy, Epilogue ep) {
+  __m512 acc0[ROWS], acc1[ROWS];
+  for (int i = 0; i < ROWS; ++i) acc0[i] = acc1[i] = _mm512_setzero_ps();
+  for (int s = 0; s < x.parts; ++s) {
+    const float* a = x.part[s].a + r0 * x.part[s].ld;
+    const std::int64_t ld = x.part[s].ld, k = x.part[s].k;
+    for (std::int64_t kk = 0; kk < k; ++kk, b += 32) {
+      const __m512 b0 = _mm512_loadu_ps(b), b1 = _mm512_loadu_ps(b + 16);
+      for (int i = 0; i < ROWS; ++i) {
+        const __m512 ai = _mm512_set1_ps(a[i * ld + kk]);
+        acc0[i] = _mm512_fmadd_ps(ai, b0, acc0[i]);
+        acc1[i] = _mm512_fmadd_ps(ai, b1, acc1[i]);
+      }
+    }
+  }
+  const __mmask16 m0 = static_cast<__mmask16>(nc >= 16 ? 0xffff : (1u << nc) - 1);
+  const __mmask16 m1 = static_cast<__mmask16>(nc >= 32 ? 0xffff : nc <= 16 ? 0 : (1u << (nc - 16)) - 1);
+  const __m512 bias0 = bias ? _mm512_maskz_loadu_ps(m0, bias + c0) : _mm512_setzero_ps();
+  const __m512 bias1 = bias ? _mm512_maskz_loadu_ps(m1, bias + c0 + 16) : _mm512_setzero_ps();
+  for (int i = 0; i < ROWS; ++i) {
+    float* yr = y + (r0 + i) * ldy + c0;
+    __m512 v0 = _mm512_add_ps(acc0[i], bias0), v1 = _mm512_add_ps(acc1[i], bias1);
+    if (ep == Epilogue::kAdd) {
+      v0 = _mm512_add_ps(_mm512_maskz_loadu_ps(m0, yr), v0);
+      v1 = _mm512_add_ps(_mm512_maskz_loadu_ps(m1, yr + 16), v1);
+    }
+    _mm512_mask_storeu_ps(yr, m0, v0);
+    _mm512_mask_storeu_ps(yr + 16, m1, v1);
+    if (ep == Epilogue::kGelu) gelu_span_(yr, nc);
+  }
+}
+#elif defined(__AVX2__) && defined(__FMA__)
+// rows x 16 tile (AVX2): as above with ymm registers; edge columns go through a stack row.
+template <int ROWS>
+void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc, float* y,
+          std::int64_t ldy, Epilogue ep) {
+  __m256 acc0[ROWS], acc1[ROWS];
+  for (int i = 0; i < ROWS; ++i) acc0[i] = acc1[i] = _mm256_setzero_ps();
+  for (int s = 0; s < x.parts; ++s) {
+    const float* a = x.part[s].a + r0 * x.part[s].ld;
+    const std::int64_t ld = x.part[s].ld, k = x.part[s].k;
+    for (std::int64_t kk = 0; kk < k; ++kk, b += 16) {
+      const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
+      for (int i = 0; i < ROWS; ++i) {
+        const __m256 ai = _mm256_broadcast_ss(a + i * ld + kk);
+        acc0[i] = _mm256_fmadd_ps(ai, b0, acc0[i]);
+        acc1[i] = _mm256_fmadd_ps(ai, b1, acc1[i]);
+      }
+    }
+  }
+  alignas(32) float bias_row[16] = {}, v[16];
+  if (bias) std::copy(bias + c0, bias + c0 + nc, bias_row);
+  const __m256 bias0 = _mm256_load_ps(bias_row), bias1 = _mm256_load_ps(bias_row + 8);
+  for (int i = 0; i < ROWS; ++i) {
+    _mm256_store_ps(v, _mm256_add_ps(acc0[i], bias0));
+    _mm256_store_ps(v + 8, _mm256_add_ps(acc1[i], bias1));
+    finish_row(y + (r0 + i) * ldy + c0, v, nc, ep);
+  }
+}
+#else
+// rows x 16 tile, portable: the same loop structure in plain C++ (the compiler vectorises the j loops).
+template <int ROWS>
+void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc, float* y,
+          std::int64_t ldy, Epilogue ep) {
+  float acc[ROWS][kPanel] = {};
+  for (int s = 0; s < x.parts; ++s) {
+    const float* a = x.part[s].a + r0 * x.part[s].ld;
+    const std::int64_t ld = x.part[s].ld, k = x.part[s].k;
+    for (std::int64_t kk = 0; kk < k; ++kk, b += kPanel)
+      for (int i = 0; i < ROWS; ++i)
+        for (int j = 0; j < kPanel; ++j) acc[i][j] += a[i * ld + kk] * b[j];
+  }
+  for (int i = 0; i < ROWS; ++i) {
+    for (int j = 0; j < nc; ++j) acc[i][j] += bias ? bias[c0 + j] : 0.0f;
+    finish_row(y + (r0 + i) * ldy + c0, acc[i], nc, ep);
+  }
+}
+#endif
+
+// One tile of `rows` (1..kMaxRows) rows: dispatches to the instantiation with that many accumulator rows.
+template <int ROWS = kMaxRows>
+void tile_rows(int rows, const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc,
+               float* y, std::int64_t ldy, Epilogue ep) {
+  if constexpr (ROWS > 1) {
+    if (rows < ROWS) return tile_rows<ROWS - 1>(rows, x, r0, b, bias, c0, nc, y, ldy, ep);
+  }
+  tile<ROWS>(x, r0, b, bias, c0, nc, y, ldy, ep);
+}
+
+// y [m, n] = epilogue(x B + bias). Row blocks: ceil(m / kMaxRows) blocks of near-equal size (18 rows: 2 x 9,
+// not 12 + 6), so no block runs a short, latency-bound tile. Tiles (row block, panel) are independent; with
+// several threads each gets a contiguous range: of panels when there are few row blocks (the 18-token
+// denoiser: its 2 blocks could not feed 2 threads evenly), of row blocks otherwise (the 196-frame decoder).
+inline void run(const Lhs& x, std::int64_t m, const PanelsView& b, const float* bias, float* y, std::int64_t ldy,
+                Epilogue ep) {
+  const std::int64_t blocks = (m + kMaxRows - 1) / kMaxRows, panels = (b.n + kPanel - 1) / kPanel;
+  auto work = [&](int tid, int nt) {
+    const bool by_rows = blocks >= 4 * nt;
+    const std::int64_t units = by_rows ? blocks : panels;
+    const std::int64_t u0 = tid * units / nt, u1 = (tid + 1) * units / nt;
+    const std::int64_t rb0 = by_rows ? u0 : 0, rb1 = by_rows ? u1 : blocks;
+    const std::int64_t p0 = by_rows ? 0 : u0, p1 = by_rows ? panels : u1;
+    for (std::int64_t rb = rb0; rb < rb1; ++rb) {
+      const std::int64_t r0 = rb * m / blocks, rows = (rb + 1) * m / blocks - r0;
+      for (std::int64_t p = p0; p < p1; ++p) {
+        const std::int64_t c0 = p * kPanel;
+        tile_rows(static_cast<int>(rows), x, r0, b.data + p * b.k * kPanel, bias, c0,
+                  static_cast<int>(std::min<std::int64_t>(kPanel, b.n - c0)), y, ldy, ep);
+      }
+    }
+  };
+  const int nt = 2.0 * static_cast<double>(m) * b.k * b.n >= kParallelFlops ? available_threads() : 1;
+#ifdef _OPENMP
+  if (nt > 1) {
+#pragma omp parallel num_threads(nt)
+    work(omp_get_thread_num(), omp_get_num_threads());
+    return;
+  }
+#endif
+  work(0, 1);
+}
+
+}  // namespace gemm_detail
+
+/// y [m, b.n] (row stride ldy) = epilogue(x B + bias) for x [m, b.k] (row-major, stride x.ld) and packed B;
+/// bias (nullable) has b.n entries. Threads: see gemm_detail::run; single-threaded inside a parallel region,
+/// inside serial(), and for products under ~4 MFLOP. y must not overlap x.
+inline void gemm_packed(const RowsView& x, std::int64_t m, const PanelsView& b, const float* bias, float* y,
+                        std::int64_t ldy, Epilogue ep = Epilogue::kStore) {
+  BPC_CHECK(x.k == b.k, "gemm_packed: left operand has ", x.k, " columns, the packed operand ", b.k, " rows");
+  gemm_detail::Lhs lhs;
+  lhs.part[0] = x;
+  gemm_detail::run(lhs, m, b, bias, y, ldy, ep);
+}
+
+/// As gemm_packed for the left operand cat(x0, x1) along columns (x0 [m, k0], x1 [m, k1], k0 + k1 = b.k),
+/// without forming it: one FMA chain over x0's K range then x1's, the same as on the concatenation.
+inline void gemm_packed_concat(const RowsView& x0, const RowsView& x1, std::int64_t m, const PanelsView& b,
+                               const float* bias, float* y, std::int64_t ldy, Epilogue ep = Epilogue::kStore) {
+  BPC_CHECK(x0.k + x1.k == b.k, "gemm_packed_concat: left operands have ", x0.k, " + ", x1.k,
+            " columns, the packed operand ", b.k, " rows");
+  gemm_detail::Lhs lhs;
+  lhs.part[0] = x0;
+  lhs.part[1] = x1;
+  lhs.parts = 2;
+  gemm_detail::run(lhs, m, b, bias, y, ldy, ep);
+}
+
+/// The row-major view of a matrix or a block of one (MatRef binds both without copying).
+inline RowsView rows_of(const MatRef& x) { return {x.data(), x.outerStride(), x.cols()}; }
+
+}  // namespace bpc::nn
