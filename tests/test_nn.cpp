@@ -183,3 +183,68 @@ TEST(Kernels, PositionalTable) {
     EXPECT_NE(std::string(e.what()).find("6 rows at offset 0 exceeds the table's 5 positions"), std::string::npos) << e.what();
   }
 }
+
+// bpc's GEMM (nn/gemm.hpp) against Eigen's product in double, over edge shapes (rows not a multiple of the tile
+// height, columns not a multiple of the panel width, K = 1), every epilogue, the two-operand concat form and
+// runtime-packed operands (plain and transposed). tol 1e-5 * (1 + |ref|) (float32 sums of up to 300 terms).
+TEST(Gemm, MatchesReferenceOnEdgeShapes) {
+  using MatD = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  for (std::int64_t m : {1, 5, 13, 18, 33, 196})
+    for (std::int64_t k : {1, 7, 64, 300})
+      for (std::int64_t n : {1, 17, 32, 48, 100}) {
+        const Mat x = Mat::Random(m, k), w = Mat::Random(k, n), y0 = Mat::Random(m, n);
+        const RowVec b = RowVec::Random(n);
+        const MatD prod = (x.cast<double>() * w.cast<double>()).rowwise() + b.cast<double>();
+        auto check = [&](const Mat& got, const MatD& ref, const char* what) {
+          const double err = ((got.cast<double>() - ref).array().abs() / (1.0 + ref.array().abs())).maxCoeff();
+          EXPECT_LE(err, 1e-5) << what << " m " << m << " k " << k << " n " << n;
+        };
+        const PackedWeight pw(w);
+        Mat y(m, n);
+        gemm_packed(rows_of(x), m, pw.view(), b.data(), y.data(), n);
+        check(y, prod, "store");
+        gemm_packed(rows_of(x), m, pw.view(), b.data(), y.data(), n, Epilogue::kGelu);
+        Mat gelu_ref = prod.cast<float>();
+        gelu_(gelu_ref);
+        check(y, gelu_ref.cast<double>(), "gelu");
+        y = y0;
+        gemm_packed(rows_of(x), m, pw.view(), b.data(), y.data(), n, Epilogue::kAdd);
+        check(y, prod + y0.cast<double>(), "add");
+        if (k > 1) {
+          const std::int64_t k0 = k / 3 + 1;
+          gemm_packed_concat(rows_of(x.leftCols(k0)), rows_of(x.rightCols(k - k0)), m, pw.view(), b.data(), y.data(), n);
+          check(y, prod, "concat");
+        }
+        std::vector<float> buf;
+        const MatD plain = x.cast<double>() * w.cast<double>();
+        gemm_packed(rows_of(x), m, pack_panels(w.data(), n, k, n, false, buf), nullptr, y.data(), n);
+        check(y, plain, "runtime-packed");
+        const Mat wt = w.transpose();
+        gemm_packed(rows_of(x), m, pack_panels(wt.data(), k, k, n, true, buf), nullptr, y.data(), n);
+        check(y, plain, "runtime-packed transposed");
+      }
+}
+
+// Threads split output tiles only (columns for few rows, row blocks for many), never K: the result is
+// bit-identical to the single-threaded one, and to the same rows computed in another row block.
+TEST(Gemm, BitIdenticalAcrossThreadsAndRowBlocks) {
+  for (std::int64_t m : {18, 196}) {
+    const std::int64_t k = 256, n = 1024;
+    const Mat x = Mat::Random(m, k);
+    const PackedWeight pw(Mat::Random(k, n));
+    const RowVec b = RowVec::Random(n);
+    Mat y1(m, n), y2(m, n), rows(m - 5, n);
+    serial([&] { gemm_packed(rows_of(x), m, pw.view(), b.data(), y1.data(), n, Epilogue::kGelu); });
+#ifdef _OPENMP
+    const int prev = omp_get_max_threads();
+    omp_set_num_threads(2);
+#endif
+    gemm_packed(rows_of(x), m, pw.view(), b.data(), y2.data(), n, Epilogue::kGelu);  // 2 threads
+#ifdef _OPENMP
+    omp_set_num_threads(prev);
+#endif
+    EXPECT_TRUE((y1.array() == y2.array()).all()) << m << " rows";
+    gemm_packed(rows_of(x.bottomRows(m - 5)), m - 5, pw.view(), b.data(), rows.data(), n, Epilogue::kGelu);
+    EXPECT_TRUE((y1.bottomRows(m - 5).array() == rows.array()).all()) << m << " rows";
+  }
+}

@@ -1,10 +1,13 @@
-// bpc/nn/parallel.hpp - how bpc uses OpenMP: few, coarse parallel regions with Eigen single-threaded inside.
+// bpc/nn/parallel.hpp - how bpc uses OpenMP: few, coarse parallel regions.
 //
 // Eigen's own multi-threaded GEMM opens a parallel region (and allocates its blocking buffers) per product and
 // synchronises several times inside it; on a loaded 2-core machine every one of those barriers can wait for a
 // descheduled thread. bpc instead splits whole stacks by rows (SkipTransformer) or by independent items (phase
-// windows, heads), and runs everything else single-threaded: `serial(f)` runs f with this thread's OpenMP
-// thread count set to 1 (this thread's ICV, restored after), so the Eigen products inside never fork.
+// windows, heads); outside such a region, bpc's own GEMM (nn/gemm.hpp) splits a large product's independent
+// output tiles between the threads in one region per product (small products stay on the calling thread).
+// Inside a region everything runs on its thread (available_threads() is 1 there). `serial(f)` runs f with this
+// thread's OpenMP thread count set to 1 (this thread's ICV, restored after), so neither bpc's GEMM nor the
+// remaining Eigen products inside fork.
 #pragma once
 
 #ifdef _OPENMP
