@@ -20,7 +20,9 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
+#include <thread>
 #include <vector>
 
 #include <Eigen/Core>
@@ -31,6 +33,8 @@
 
 #if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
 #include <immintrin.h>
+#elif defined(__SSE2__)
+#include <emmintrin.h>  // _mm_pause
 #endif
 
 namespace bpc::nn {
@@ -108,10 +112,6 @@ struct RowsView {
 };
 
 namespace gemm_detail {
-
-// The products bpc runs with fewer FLOPs than this stay on the calling thread: a parallel region costs a few
-// microseconds of fork / barrier, more than half of a product this small.
-inline constexpr double kParallelFlops = 4.0e6;
 
 // Up to two left operands covering consecutive K ranges (forward_concat: cat(a, b) B without the cat).
 struct Lhs {
@@ -222,50 +222,154 @@ void tile_rows(int rows, const Lhs& x, std::int64_t r0, const float* b, const fl
   tile<ROWS>(x, r0, b, bias, c0, nc, y, ldy, ep);
 }
 
-// y [m, n] = epilogue(x B + bias). Row blocks: ceil(m / kMaxRows) blocks of near-equal size (18 rows: 2 x 9,
-// not 12 + 6), so no block runs a short, latency-bound tile. Tiles (row block, panel) are independent; with
-// several threads each gets a contiguous range: of panels when there are few row blocks (the 18-token
-// denoiser: its 2 blocks could not feed 2 threads evenly), of row blocks otherwise (the 196-frame decoder).
-inline void run(const Lhs& x, std::int64_t m, const PanelsView& b, const float* bias, float* y, std::int64_t ldy,
-                Epilogue ep) {
-  const std::int64_t blocks = (m + kMaxRows - 1) / kMaxRows, panels = (b.n + kPanel - 1) / kPanel;
-  auto work = [&](int tid, int nt) {
-    const bool by_rows = blocks >= 4 * nt;
-    const std::int64_t units = by_rows ? blocks : panels;
-    const std::int64_t u0 = tid * units / nt, u1 = (tid + 1) * units / nt;
-    const std::int64_t rb0 = by_rows ? u0 : 0, rb1 = by_rows ? u1 : blocks;
-    const std::int64_t p0 = by_rows ? 0 : u0, p1 = by_rows ? panels : u1;
-    for (std::int64_t rb = rb0; rb < rb1; ++rb) {
-      const std::int64_t r0 = rb * m / blocks, rows = (rb + 1) * m / blocks - r0;
-      for (std::int64_t p = p0; p < p1; ++p) {
-        const std::int64_t c0 = p * kPanel;
-        tile_rows(static_cast<int>(rows), x, r0, b.data + p * b.k * kPanel, bias, c0,
-                  static_cast<int>(std::min<std::int64_t>(kPanel, b.n - c0)), y, ldy, ep);
+// One product y [m, n] = epilogue(x B + bias), cut into tiles (row block, panel). Row blocks: ceil(m / kMaxRows)
+// blocks of near-equal size (18 rows: 2 x 9, not 12 + 6), so no block runs a short, latency-bound tile.
+struct Job {
+  Lhs x;
+  std::int64_t m = 0;
+  PanelsView b;
+  const float* bias = nullptr;
+  float* y = nullptr;
+  std::int64_t ldy = 0;
+  Epilogue ep = Epilogue::kStore;
+
+  std::int64_t blocks() const { return (m + kMaxRows - 1) / kMaxRows; }
+  std::int64_t panels() const { return (b.n + kPanel - 1) / kPanel; }
+  void tile(std::int64_t rb, std::int64_t p) const {
+    const std::int64_t nb = blocks(), r0 = rb * m / nb, rows = (rb + 1) * m / nb - r0, c0 = p * kPanel;
+    tile_rows(static_cast<int>(rows), x, r0, b.data + p * b.k * kPanel, bias, c0,
+              static_cast<int>(std::min<std::int64_t>(kPanel, b.n - c0)), y, ldy, ep);
+  }
+  // Every row block of panel p (the unit a team claims: the panel stays in L1 across its row blocks).
+  void panel(std::int64_t p) const {
+    for (std::int64_t rb = 0, nb = blocks(); rb < nb; ++rb) tile(rb, p);
+  }
+  // Share tid of nt of the tiles: a contiguous range of panels when there are few row blocks (the 18-token
+  // denoiser's 2 blocks could not feed 2 threads evenly), of row blocks otherwise (the 196-frame decoder).
+  void share(int tid, int nt) const {
+    const std::int64_t nb = blocks(), np = panels();
+    const bool by_rows = nb >= 4 * nt;
+    const std::int64_t units = by_rows ? nb : np, u0 = tid * units / nt, u1 = (tid + 1) * units / nt;
+    for (std::int64_t rb = by_rows ? u0 : 0; rb < (by_rows ? u1 : nb); ++rb)
+      for (std::int64_t p = by_rows ? 0 : u0; p < (by_rows ? np : u1); ++p) tile(rb, p);
+  }
+};
+
+// Pause in a spin-wait loop (lets the sibling hyper-thread run; a no-op where there is none).
+inline void spin_pause() {
+#if defined(__SSE2__)
+  _mm_pause();
+#endif
+}
+
+// The threads of one parallel region working on a sequence of products that one of them (the driver) issues,
+// e.g. the 18-token skip transformer: the driver runs the stack; for each large product it publishes a Job,
+// and the driver and the helpers claim its panels (Job::panel) one at a time from an atomic counter until none
+// is left.
+// Unlike one parallel region per product there is no fork and no barrier: a helper that is descheduled (a
+// loaded machine) simply claims nothing and the driver runs every tile itself, instead of waiting for it.
+//
+// The claim word packs (job sequence number << 40 | panel count << 20 | next panel); a claim is a CAS on it, so
+// a thread reads the Job only after claiming one of its panels, and the driver rewrites the Job only after all
+// of them are done: no thread ever reads a Job that is being written.
+class TileTeam {
+ public:
+  static constexpr std::int64_t kMaxPanels = (std::int64_t{1} << 20) - 1;
+
+  // Driver: runs `job` with the helpers; returns when every panel is done. job.panels() <= kMaxPanels.
+  void run(const Job& job) {
+    const auto panels = static_cast<std::uint64_t>(job.panels());
+    job_ = job;
+    done_.store(0, std::memory_order_relaxed);
+    claim_.store((++seq_ << 40) | (panels << 20), std::memory_order_release);
+    while (claim_one()) {
+    }
+    while (done_.load(std::memory_order_acquire) < panels) spin_pause();  // a panel a helper is finishing
+  }
+  // Helpers: claim panels until the driver calls stop(); spin briefly when idle, then yield the core.
+  void help() {
+    int idle = 0;
+    while (!stop_.load(std::memory_order_acquire)) {
+      if (claim_one()) {
+        idle = 0;
+      } else if (++idle < kSpins) {
+        spin_pause();
+      } else {
+        std::this_thread::yield();
       }
     }
-  };
-  const int nt = 2.0 * static_cast<double>(m) * b.k * b.n >= kParallelFlops ? available_threads() : 1;
+  }
+  // Driver: releases the helpers (after its last run()).
+  void stop() { stop_.store(true, std::memory_order_release); }
+
+ private:
+  static constexpr int kSpins = 4096;
+  static constexpr std::uint64_t kField = (std::uint64_t{1} << 20) - 1;
+
+  // Claims and runs one panel of the current job; false when none is left.
+  bool claim_one() {
+    std::uint64_t c = claim_.load(std::memory_order_acquire);
+    while ((c & kField) < ((c >> 20) & kField)) {
+      if (claim_.compare_exchange_weak(c, c + 1, std::memory_order_acq_rel, std::memory_order_acquire)) {
+        job_.panel(static_cast<std::int64_t>(c & kField));
+        done_.fetch_add(1, std::memory_order_release);
+        return true;
+      }
+    }
+    return false;
+  }
+
+  alignas(64) std::atomic<std::uint64_t> claim_{0};
+  alignas(64) std::atomic<std::uint64_t> done_{0};
+  alignas(64) std::atomic<bool> stop_{false};
+  Job job_;
+  std::uint64_t seq_ = 0;  // driver only
+};
+
+// The team the calling thread drives (TeamScope), or null.
+inline thread_local TileTeam* driven_team = nullptr;
+
+// Products under these FLOP counts stay on the calling thread: a parallel region costs a few microseconds of
+// fork / barrier (more than half of a product this small); publishing to a team costs well under one.
+inline constexpr double kParallelFlops = 4.0e6, kTeamFlops = 0.5e6;
+
+// Runs a product: on the driven team, or split between the threads of a parallel region of its own (each
+// thread takes Job::share), or on the calling thread.
+inline void run(const Job& job) {
+  const double flops = 2.0 * static_cast<double>(job.m) * static_cast<double>(job.b.k) * static_cast<double>(job.b.n);
+  if (driven_team && flops >= kTeamFlops && job.panels() <= TileTeam::kMaxPanels) {
+    driven_team->run(job);
+    return;
+  }
+  const int nt = flops >= kParallelFlops ? available_threads() : 1;
 #ifdef _OPENMP
   if (nt > 1) {
 #pragma omp parallel num_threads(nt)
-    work(omp_get_thread_num(), omp_get_num_threads());
+    job.share(omp_get_thread_num(), omp_get_num_threads());
     return;
   }
 #endif
-  work(0, 1);
+  job.share(0, 1);
 }
 
 }  // namespace gemm_detail
 
 /// y [m, b.n] (row stride ldy) = epilogue(x B + bias) for x [m, b.k] (row-major, stride x.ld) and packed B;
-/// bias (nullable) has b.n entries. Threads: see gemm_detail::run; single-threaded inside a parallel region,
-/// inside serial(), and for products under ~4 MFLOP. y must not overlap x.
+/// bias (nullable) has b.n entries. Threads (gemm_detail::run): the team of with_product_team for products of
+/// at least 0.5 MFLOP; otherwise, outside a parallel region and serial(), a region of its own for products of at
+/// least 4 MFLOP; else the calling thread. y must not overlap x.
 inline void gemm_packed(const RowsView& x, std::int64_t m, const PanelsView& b, const float* bias, float* y,
                         std::int64_t ldy, Epilogue ep = Epilogue::kStore) {
   BPC_CHECK(x.k == b.k, "gemm_packed: left operand has ", x.k, " columns, the packed operand ", b.k, " rows");
-  gemm_detail::Lhs lhs;
-  lhs.part[0] = x;
-  gemm_detail::run(lhs, m, b, bias, y, ldy, ep);
+  gemm_detail::Job job;
+  job.x.part[0] = x;
+  job.m = m;
+  job.b = b;
+  job.bias = bias;
+  job.y = y;
+  job.ldy = ldy;
+  job.ep = ep;
+  gemm_detail::run(job);
 }
 
 /// As gemm_packed for the left operand cat(x0, x1) along columns (x0 [m, k0], x1 [m, k1], k0 + k1 = b.k),
@@ -274,11 +378,43 @@ inline void gemm_packed_concat(const RowsView& x0, const RowsView& x1, std::int6
                                const float* bias, float* y, std::int64_t ldy, Epilogue ep = Epilogue::kStore) {
   BPC_CHECK(x0.k + x1.k == b.k, "gemm_packed_concat: left operands have ", x0.k, " + ", x1.k,
             " columns, the packed operand ", b.k, " rows");
-  gemm_detail::Lhs lhs;
-  lhs.part[0] = x0;
-  lhs.part[1] = x1;
-  lhs.parts = 2;
-  gemm_detail::run(lhs, m, b, bias, y, ldy, ep);
+  gemm_detail::Job job;
+  job.x.part[0] = x0;
+  job.x.part[1] = x1;
+  job.x.parts = 2;
+  job.m = m;
+  job.b = b;
+  job.bias = bias;
+  job.y = y;
+  job.ldy = ldy;
+  job.ep = ep;
+  gemm_detail::run(job);
+}
+
+/// Runs f() on this thread with `threads` - 1 more threads helping with its large products (one parallel region
+/// for all of f instead of one per product; gemm_detail::TileTeam): thread 0 runs f, the others claim panels of
+/// each product f issues until f returns. For a sequence of products too small to split any other way (the
+/// 18-token skip transformer). f must not throw (validate first); with threads <= 1 it just runs f.
+template <class F>
+void with_product_team(int threads, F&& f) {
+#ifdef _OPENMP
+  if (threads > 1) {
+    gemm_detail::TileTeam team;
+#pragma omp parallel num_threads(threads)
+    {
+      if (omp_get_thread_num() == 0) {
+        gemm_detail::driven_team = &team;
+        f();
+        gemm_detail::driven_team = nullptr;
+        team.stop();
+      } else {
+        team.help();
+      }
+    }
+    return;
+  }
+#endif
+  f();
 }
 
 /// The row-major view of a matrix or a block of one (MatRef binds both without copying).

@@ -3,8 +3,10 @@
 // Eigen's own multi-threaded GEMM opens a parallel region (and allocates its blocking buffers) per product and
 // synchronises several times inside it; on a loaded 2-core machine every one of those barriers can wait for a
 // descheduled thread. bpc instead splits whole stacks by rows (SkipTransformer) or by independent items (phase
-// windows, heads); outside such a region, bpc's own GEMM (nn/gemm.hpp) splits a large product's independent
-// output tiles between the threads in one region per product (small products stay on the calling thread).
+// windows, heads), or runs a short stack on one thread with the others helping with its large products
+// (with_product_team, nn/gemm.hpp: no barrier per product); outside such a region, bpc's own GEMM splits a
+// large product's independent output tiles between the threads in one region per product (small products
+// stay on the calling thread).
 // Inside a region everything runs on its thread (available_threads() is 1 there). `serial(f)` runs f with this
 // thread's OpenMP thread count set to 1 (this thread's ICV, restored after), so neither bpc's GEMM nor the
 // remaining Eigen products inside fork.

@@ -196,8 +196,8 @@ class SkipTransformer {
     // Row-parallel: thread i owns rows [i T / n, (i + 1) T / n) of every block; rows only meet in attention,
     // so one barrier per layer (after the qkv projections, double-buffered across layers) is all the
     // synchronisation; products inside run single-threaded (inside a parallel region). Too few rows for that
-    // (the 18-token denoiser): one thread runs the stack and each large product splits its own output
-    // columns between the threads (nn/gemm.hpp).
+    // (the 18-token denoiser): one thread runs the stack and the others help with the tiles of its large
+    // products (with_product_team, nn/gemm.hpp: no barrier per product).
     const int want = static_cast<int>(std::max<Eigen::Index>(
         1, std::min<Eigen::Index>(available_threads(), T / kMinRowsPerThread)));
     if (static_cast<int>(s.rows.size()) < want) s.rows.resize(static_cast<size_t>(want));
@@ -236,7 +236,7 @@ class SkipTransformer {
       return;
     }
 #endif
-    body(0, 1);
+    with_product_team(available_threads(), [&] { body(0, 1); });
   }
 
   const SkipTransformerConfig& config() const { return cfg_; }
