@@ -17,6 +17,11 @@
 // Paths (compile time, bpc builds with -march=native): AVX-512F (panels of 32 = 2 zmm, up to 12 rows: 24
 // accumulators), AVX2 + FMA (panels of 16 = 2 ymm, up to 6 rows), and a portable plain-C++ kernel in the same
 // layout (panels of 16, 4 rows) that the compiler vectorises for whatever it targets.
+//
+// Threads (gemm_detail::run): inside with_product_team (a short stack driven by one thread) the team claims the
+// product's panels; outside any parallel region a large product opens a region of its own and splits panels
+// (few rows) or row blocks (many rows); small products, and everything inside other parallel regions or
+// serial(), run on the calling thread (docs/kernels.md, Threading).
 #pragma once
 
 #include <algorithm>
