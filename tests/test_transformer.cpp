@@ -100,8 +100,9 @@ TEST(Transformer, SkipNeedsOddLayers) {
   EXPECT_THROW(SkipTransformer(WeightMap::synthetic(1), c), Error);
 }
 
-// Result must not depend on the thread count beyond float rounding (heads are independent; Eigen's GEMM
-// splits output blocks): compare 1 and 2 threads on a paper-width layer (exactness expected, tol 1e-6).
+// Result must not depend on the thread count: 50 rows run on one thread with the other helping with the
+// products' column panels (with_product_team), each output element computed by the same FMA chain as on one
+// thread, so 1 and 2 threads agree bit for bit.
 TEST(Transformer, ThreadCountIndependent) {
   SkipTransformerConfig c;
   c.d_model = 64;
@@ -113,17 +114,17 @@ TEST(Transformer, ThreadCountIndependent) {
   SkipTransformer::Scratch s;
   const Mat x0 = Mat::Random(50, 64), mem = Mat::Random(8, 64);
   Mat a = x0, b = x0;
-  Eigen::setNbThreads(1);
-  st.forward_(a, &mem, nullptr, nullptr, nullptr, nullptr, s);
-  Eigen::setNbThreads(2);
+  serial([&] { st.forward_(a, &mem, nullptr, nullptr, nullptr, nullptr, s); });
+  const int prev = omp_get_max_threads();
+  omp_set_num_threads(2);
   st.forward_(b, &mem, nullptr, nullptr, nullptr, nullptr, s);
-  Eigen::setNbThreads(0);
-  EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-6f);
+  omp_set_num_threads(prev);
+  EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0f);
 }
 
 // The row-parallel path (SkipTransformer splits the rows of a long sequence between OpenMP threads once each
 // thread gets at least kMinRowsPerThread rows): 1 and 2 OpenMP threads on 196 frames with a key-padding mask
-// and residuals must agree to float rounding (each row's arithmetic is the same; tol 1e-5).
+// and residuals must agree bit for bit (each row's arithmetic is the same whatever rows a thread owns).
 TEST(Transformer, RowParallelMatchesSerial) {
 #ifdef _OPENMP
   SkipTransformerConfig c;
@@ -147,9 +148,9 @@ TEST(Transformer, RowParallelMatchesSerial) {
   omp_set_num_threads(2);
   st.forward_(b, &mem, &kpm, nullptr, &res, &blocks_b, s2);
   omp_set_num_threads(prev);
-  EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-5f);
+  EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0f);
   ASSERT_EQ(blocks_a.size(), blocks_b.size());
-  for (size_t l = 0; l < blocks_a.size(); ++l) EXPECT_LE((blocks_a[l] - blocks_b[l]).cwiseAbs().maxCoeff(), 1e-5f) << l;
+  for (size_t l = 0; l < blocks_a.size(); ++l) EXPECT_EQ((blocks_a[l] - blocks_b[l]).cwiseAbs().maxCoeff(), 0.0f) << l;
 #else
   GTEST_SKIP() << "built without OpenMP";
 #endif

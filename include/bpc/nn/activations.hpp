@@ -38,7 +38,7 @@ inline void elu_(Mat& x) {
 
 /// Row-wise numerically stable softmax of `scale * x`, in place. `mask` (nullable, one entry per column,
 /// nonzero = excluded) gives excluded columns probability exactly 0; at least one column must be kept.
-inline void softmax_rows_(Mat& x, float scale = 1.0f, const Mask* mask = nullptr) {
+inline void softmax_rows_(Eigen::Ref<Mat> x, float scale = 1.0f, const Mask* mask = nullptr) {
   const Eigen::Index n = x.cols();
   if (mask) {
     BPC_CHECK(static_cast<Eigen::Index>(mask->size()) == n, "softmax: mask has ", mask->size(), " entries for ", n,

@@ -35,7 +35,7 @@ class MultiheadAttention {
 
   /// One head's buffers (score matrix and its packed operands).
   struct HeadScratch {
-    Mat scores;                ///< [Tq, Tk]
+    Mat scores;                ///< [Tq, Tk rounded up to 16]: every row 64-byte aligned (see attend_head)
     std::vector<float> keys;   ///< k_h^T [dh, Tk], packed
     std::vector<float> values; ///< v_h [Tk, dh], packed
   };
@@ -143,15 +143,18 @@ class MultiheadAttention {
   }
 
   // Head h: sc = softmax(q_h k_h^T / sqrt(dh)) (masked keys excluded), ctx's columns of head h = sc v_h.
+  // The score rows start 64-byte aligned whatever Tk: Eigen's vectorised row reductions in the softmax peel
+  // by alignment, so the row-parallel stack (each thread its own buffer, rows at other offsets) rounds every
+  // row exactly as one thread does.
   void attend_head(const MatRef& q, const MatRef& k, const MatRef& v, const Mask* mask, std::int64_t h,
                    HeadScratch& s, Mat& ctx) const {
-    const Eigen::Index dh = d_ / h_, tq = q.rows(), tk = k.rows();
+    const Eigen::Index dh = d_ / h_, tq = q.rows(), tk = k.rows(), ld = (tk + 15) / 16 * 16;
     const PanelsView kt = pack_panels(k.data() + h * dh, k.outerStride(), dh, tk, /*transposed=*/true, s.keys);
-    s.scores.resize(tq, tk);
-    gemm_packed({q.data() + h * dh, q.outerStride(), dh}, tq, kt, nullptr, s.scores.data(), tk);
-    softmax_rows_(s.scores, 1.0f / std::sqrt(static_cast<float>(dh)), mask);
+    s.scores.resize(tq, ld);
+    gemm_packed({q.data() + h * dh, q.outerStride(), dh}, tq, kt, nullptr, s.scores.data(), ld);
+    softmax_rows_(s.scores.leftCols(tk), 1.0f / std::sqrt(static_cast<float>(dh)), mask);
     const PanelsView vh = pack_panels(v.data() + h * dh, v.outerStride(), tk, dh, /*transposed=*/false, s.values);
-    gemm_packed(rows_of(s.scores), tq, vh, nullptr, ctx.data() + h * dh, ctx.outerStride());
+    gemm_packed({s.scores.data(), ld, tk}, tq, vh, nullptr, ctx.data() + h * dh, ctx.outerStride());
   }
 
   // softmax(q k^T / sqrt(dh)) v per head (in parallel), then the output projection into y [Tq, d].
