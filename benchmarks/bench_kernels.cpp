@@ -86,7 +86,6 @@ BENCHMARK(BM_AttentionCoreHead)->Arg(0)->Arg(1);
 // The machine's peak FMA rate on one thread: independent FMA chains on registers (enough of them to cover the
 // FMA latency times the FMA ports), no memory traffic. The GEMM figures above are reported as % of this.
 void BM_PeakFma(benchmark::State& state) {
-  constexpr int kChains = 16;
 #if defined(__AVX512F__)
   using V = __m512;
   constexpr int kLanes = 16;
@@ -97,11 +96,9 @@ void BM_PeakFma(benchmark::State& state) {
   constexpr int kLanes = 8;
   auto fma = [](V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); };
   auto splat = [](float f) { return _mm256_set1_ps(f); };
-#else
-  state.SkipWithError("no AVX-512 / AVX2+FMA");
-  return;
 #endif
 #if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+  constexpr int kChains = 16;
   constexpr std::int64_t kSteps = 1 << 16;
   V acc[kChains];
   for (int i = 0; i < kChains; ++i) acc[i] = splat(0.001f * i);
@@ -113,6 +110,8 @@ void BM_PeakFma(benchmark::State& state) {
   }
   for (int i = 0; i < kChains; ++i) benchmark::DoNotOptimize(acc[i]);
   set_flops(state, 2.0 * kLanes * kChains * kSteps);
+#else
+  state.SkipWithError("no AVX-512 / AVX2+FMA");
 #endif
 }
 BENCHMARK(BM_PeakFma);
