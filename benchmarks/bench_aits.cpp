@@ -17,6 +17,10 @@
 #include <malloc.h>
 #include <sys/resource.h>
 
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+#include <immintrin.h>
+#endif
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <atomic>
@@ -34,6 +38,9 @@
 #include <omp.h>
 #endif
 
+#include "bpc/core/config.hpp"
+#include "bpc/core/weights.hpp"
+#include "bpc/model/all.hpp"
 #include "bpc/pipeline.hpp"
 
 // ---- heap counter: glibc malloc interposition (live bytes, peak, number of allocations) ----------------------
@@ -202,10 +209,91 @@ double sgemm_rate(int threads, double seconds, double* eigen_mt) {
   return best;
 }
 
+// ---- peak FMA rate (the machine's ceiling for float32 multiply-adds) ----------------------------------------
+// kChains independent accumulator chains kept in registers (a[i] = a[i] * b + c): enough to cover the FMA
+// latency on every FMA port, so the loop issues one FMA per port per cycle; no memory traffic. AVX-512 under
+// __AVX512F__ (16 floats per FMA), else AVX2 + FMA (8), else scalar (the compiler's choice). 2 FLOP per lane.
+constexpr int kChains = 16;
+#if defined(__AVX512F__)
+constexpr int kLanes = 16;
+const char* const kFmaIsa = "AVX-512";
+#elif defined(__AVX2__) && defined(__FMA__)
+constexpr int kLanes = 8;
+const char* const kFmaIsa = "AVX2 FMA";
+#else
+constexpr int kLanes = 1;
+const char* const kFmaIsa = "scalar";
+#endif
+
+// `iters` rounds of kChains FMAs; returns a value depending on every chain (so nothing is optimised away).
+float fma_chains(long iters) {
+#if defined(__AVX512F__)
+  __m512 a[kChains];
+  __m512 b = _mm512_set1_ps(0.999999f), c = _mm512_set1_ps(1e-7f);
+  for (int i = 0; i < kChains; ++i) a[i] = _mm512_set1_ps(1.0f + 1e-3f * static_cast<float>(i));
+  asm volatile("" : "+v"(b), "+v"(c));  // b, c opaque: the chains cannot be folded at compile time
+  for (long it = 0; it < iters; ++it)
+#pragma GCC unroll 16
+    for (int i = 0; i < kChains; ++i) a[i] = _mm512_fmadd_ps(a[i], b, c);
+  for (int i = 1; i < kChains; ++i) a[0] = _mm512_add_ps(a[0], a[i]);
+  alignas(64) float v[16];  // stored and summed: GCC 12's _mm512_reduce_add_ps warns (-Wuninitialized)
+  _mm512_store_ps(v, a[0]);
+  float sum = 0;
+  for (float x : v) sum += x;
+  return sum;
+#elif defined(__AVX2__) && defined(__FMA__)
+  __m256 a[kChains];
+  __m256 b = _mm256_set1_ps(0.999999f), c = _mm256_set1_ps(1e-7f);
+  for (int i = 0; i < kChains; ++i) a[i] = _mm256_set1_ps(1.0f + 1e-3f * static_cast<float>(i));
+  asm volatile("" : "+x"(b), "+x"(c));  // b, c opaque: the chains cannot be folded at compile time
+  for (long it = 0; it < iters; ++it)
+#pragma GCC unroll 16
+    for (int i = 0; i < kChains; ++i) a[i] = _mm256_fmadd_ps(a[i], b, c);
+  for (int i = 1; i < kChains; ++i) a[0] = _mm256_add_ps(a[0], a[i]);
+  alignas(32) float v[8];
+  _mm256_store_ps(v, a[0]);
+  return v[0] + v[1] + v[2] + v[3] + v[4] + v[5] + v[6] + v[7];
+#else
+  float a[kChains];
+  for (int i = 0; i < kChains; ++i) a[i] = 1.0f + 1e-3f * static_cast<float>(i);
+  float b = 0.999999f, c = 1e-7f;
+  asm volatile("" : "+x"(b), "+x"(c));
+  for (long it = 0; it < iters; ++it)
+    for (int i = 0; i < kChains; ++i) a[i] = a[i] * b + c;
+  float s = 0;
+  for (float x : a) s += x;
+  return s;
+#endif
+}
+
+// Aggregate GFLOP/s of `threads` threads each running fma_chains for about `seconds` (after a warm-up that
+// lets the clock and the AVX-512 licence settle).
+double fma_peak(int threads, double seconds) {
+  double total = 0;
+  volatile float sink = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : total)
+  {
+    constexpr long chunk = 1L << 20;
+    float acc = fma_chains(chunk);
+    long iters = 0;
+    const auto t0 = Clock::now();
+    double el = 0;
+    while ((el = ms_since(t0)) < seconds * 1000.0) {
+      acc += fma_chains(chunk);
+      iters += chunk;
+    }
+    sink = sink + acc;
+    total += 2.0 * kChains * kLanes * static_cast<double>(iters) / (el * 1e-3) * 1e-9;
+  }
+  (void)sink;
+  return total;
+}
+
 struct Row {
   std::string pipeline, config;
+  bool component = false;  // a component row (one network call / the phase extraction), not an AITS row
   int threads = 1;
-  double mean = 0, p50 = 0, p90 = 0, gflop = 0, peak_mb = 0, extra_mb = 0, allocs = 0, sgemm = 0;
+  double mean = 0, p50 = 0, p90 = 0, gflop = 0, peak_mb = 0, extra_mb = 0, allocs = 0, sgemm = 0, fma = 0;
   int reps = 0;
 };
 
@@ -235,22 +323,119 @@ const json* component(const bpc::Model& m, const std::string& name, json& store)
   return nullptr;
 }
 
+// ---- the exported graphs' tensors (tools/bpc_ref/export_onnx.py: manifest.json + raw little-endian float32) --
+// A tensor [d0, ..., dk] is read as a Mat [numel / dk, dk] (batch 1: the leading 1 drops out).
+struct IoDir {
+  std::string dir;
+  json manifest;
+
+  bool has(const std::string& graph) const { return !dir.empty() && manifest["graphs"].contains(graph); }
+  const json* find(const std::string& graph, const char* key, const std::string& name) const {
+    if (!has(graph)) return nullptr;
+    for (const auto& t : manifest["graphs"][graph][key])
+      if (t["name"] == name) return &t;
+    return nullptr;
+  }
+  // Input `name` of `graph`, or `fallback` when there is no --io directory or no such graph.
+  bpc::Mat input(const std::string& graph, const std::string& name, const bpc::Mat& fallback) const {
+    const json* t = find(graph, "inputs", name);
+    if (!t) return fallback;
+    std::int64_t n = 1;
+    for (auto d : (*t)["shape"]) n *= d.get<std::int64_t>();
+    const std::int64_t cols = (*t)["shape"].empty() ? 1 : (*t)["shape"].back().get<std::int64_t>();
+    bpc::Mat m(n / cols, cols);
+    const std::string path = dir + "/" + (*t)["file"].get<std::string>();
+    std::ifstream f(path, std::ios::binary);
+    f.read(reinterpret_cast<char*>(m.data()), static_cast<std::streamsize>(sizeof(float) * static_cast<size_t>(n)));
+    if (!f) {
+      std::fprintf(stderr, "bench_aits: cannot read %s (%lld floats)\n", path.c_str(), static_cast<long long>(n));
+      std::exit(1);
+    }
+    return m;
+  }
+  // Writes bpc's value of output `name` of `graph` beside PyTorch's: <graph>.<name>.bpc.bin.
+  void output(const std::string& graph, const std::string& name, const bpc::Mat& m) const {
+    const json* t = find(graph, "outputs", name);
+    if (!t) return;
+    std::int64_t n = 1;
+    for (auto d : (*t)["shape"]) n *= d.get<std::int64_t>();
+    std::string file = (*t)["file"].get<std::string>();
+    file = file.substr(0, file.size() - 4) + ".bpc.bin";
+    if (n != m.size()) {
+      std::fprintf(stderr, "bench_aits: %s %s: bpc has %lld values, the graph %lld: not written\n", graph.c_str(),
+                   name.c_str(), static_cast<long long>(m.size()), static_cast<long long>(n));
+      return;
+    }
+    std::ofstream f(dir + "/" + file, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(m.data()), static_cast<std::streamsize>(sizeof(float) * m.size()));
+  }
+};
+
+// The LCM components the component rows run, built from the model directory's files (Model keeps its own
+// private; the extra copy costs memory, not time).
+struct LcmComponents {
+  bpc::model::Denoiser den;
+  bpc::model::PhaseControlNet cn;
+  bpc::model::MotionVAE vae;
+  bool has_cn = false;
+  double t = 0, w = 0, strength = 1;
+
+  static bool load(const bpc::Model& m, LcmComponents& out) {
+    auto build = [&](const std::string& name, auto make) {
+      for (const auto& c : m.components())
+        if (c.name == name) {
+          make(bpc::Config::parse(c.config_json, name), bpc::WeightMap::load(m.dir() + "/" + c.file));
+          return true;
+        }
+      return false;
+    };
+    if (!build("denoiser_lcm", [&](const bpc::Config& c, bpc::WeightMap w) { out.den = bpc::model::Denoiser(c, w); }) ||
+        !build("vae", [&](const bpc::Config& c, bpc::WeightMap w) { out.vae = bpc::model::MotionVAE(c, w); }))
+      return false;
+    out.has_cn = build("controlnet_lcm",
+                       [&](const bpc::Config& c, bpc::WeightMap w) { out.cn = bpc::model::PhaseControlNet(c, w); });
+    const json meta = json::parse(std::ifstream(m.dir() + "/model.json"));
+    out.t = meta["schedule"].contains("lcm_timesteps") ? meta["schedule"]["lcm_timesteps"]["1"][0].get<double>() : 799.0;
+    out.w = m.defaults().lcm_guidance;
+    out.strength = m.defaults().control_strength;
+    return true;
+  }
+};
+
+bpc::Mat normals(std::uint64_t seed, std::int64_t rows, std::int64_t cols, float scale) {
+  bpc::Mat m(rows, cols);
+  bpc::Rng rng(seed);
+  rng.normal(m.data(), static_cast<size_t>(m.size()));
+  return m * scale;
+}
+
+bool is_component(const std::string& name) {
+  return name == "denoiser" || name == "controlnet_denoiser" || name == "vae_decoder" || name == "phase_extraction";
+}
+
 void usage() {
   std::puts(
       "bench_aits [--paper DIR] [--shipped DIR] [--threads 1,2] [--reps 20] [--warmup 3] [--frames 196]\n"
-      "           [--pipelines lcm1,lcm1+control,ddim50,flow,flow+control] [--reps-long 5] [--sgemm-seconds 1]\n"
-      "  --pipelines also takes `phase` (phase extraction + manifold alone; a component, not an AITS row).\n"
+      "           [--pipelines lcm1,lcm1+control,ddim50,flow,flow+control,denoiser,controlnet_denoiser,vae_decoder,\n"
+      "            phase_extraction] [--reps-long 5] [--sgemm-seconds 1] [--fma-seconds 0.5] [--io DIR]\n"
+      "  Component rows (timed like the pipelines, LCM components): denoiser (one denoiser_lcm call),\n"
+      "  controlnet_denoiser (controlnet_lcm residuals + one denoiser call), vae_decoder (--frames frames),\n"
+      "  phase_extraction (five body-part PAEs + manifold; `phase` is an alias).\n"
+      "  --io DIR: the ONNX export's directory (tools/bpc_ref/export_onnx.py): the paper config's rows take its\n"
+      "  saved inputs, and bpc's outputs for them are written there as <graph>.<tensor>.bpc.bin.\n"
       "  --reps-long: repetitions for the long pipelines (ddim50, flow, flow+control); an empty DIR skips a config.");
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string paper_dir = "build-bench/paper_model", shipped_dir = "data/model";
+  std::string paper_dir = "build-bench/paper_model", shipped_dir = "data/model", io_dir;
   std::vector<int> threads = {1, 2};
-  std::vector<std::string> pipelines = {"lcm1", "lcm1+control", "ddim50", "flow", "flow+control"};
+  std::vector<std::string> pipelines = {"lcm1",     "lcm1+control",        "ddim50",      "flow",
+                                        "flow+control", "denoiser", "controlnet_denoiser", "vae_decoder",
+                                        "phase_extraction"};
   int reps = 20, reps_long = 5, warmup = 3, frames = 196;
-  double sgemm_seconds = 1.0;
+  double sgemm_seconds = 1.0, fma_seconds = 0.5;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -271,25 +456,44 @@ int main(int argc, char** argv) {
     else if (a == "--warmup") warmup = std::stoi(next());
     else if (a == "--frames") frames = std::stoi(next());
     else if (a == "--sgemm-seconds") sgemm_seconds = std::stod(next());
+    else if (a == "--fma-seconds") fma_seconds = std::stod(next());
+    else if (a == "--io") io_dir = next();
     else {
       usage();
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
+  for (auto& pl : pipelines)
+    if (pl == "phase") pl = "phase_extraction";
+  IoDir io;
+  if (!io_dir.empty()) {
+    std::ifstream f(io_dir + "/manifest.json");
+    if (!f) {
+      std::fprintf(stderr, "bench_aits: --io %s: no manifest.json (run python -m bpc_ref.export_onnx first)\n",
+                   io_dir.c_str());
+      return 2;
+    }
+    io.dir = io_dir;
+    io.manifest = json::parse(f);
+  }
 
   std::vector<Row> rows;
-  std::vector<std::pair<int, double>> sgemm;
+  std::vector<std::pair<int, double>> sgemm, fma;
   // Output of the last run per pipeline/config at the first thread count: results must not depend on the
   // thread count beyond float rounding.
   std::vector<std::pair<std::string, bpc::Mat>> first_out;
   std::vector<std::string> checks;
   for (int nt : threads) {
+    const double peak = fma_peak(nt, fma_seconds);
+    fma.emplace_back(nt, peak);
+    std::printf("peak FMA (%s, %d independent register chains per thread) threads=%d: %.1f GFLOP/s\n", kFmaIsa,
+                kChains, nt, peak);
     double mt = 0;
     const double r = sgemm_rate(nt, sgemm_seconds, &mt);
     sgemm.emplace_back(nt, r);
     std::printf("sgemm (Eigen, best of 196x256x1024 / 196x1024x256 / 256x256x768) threads=%d: %.1f GFLOP/s "
-                "(%d independent single-threaded products at once; Eigen's own %d-thread GEMM: %.1f)\n",
-                nt, r, nt, nt, mt);
+                "(%d independent single-threaded products at once; Eigen's own %d-thread GEMM: %.1f; %.0f %% of peak)\n",
+                nt, r, nt, nt, mt, 100.0 * r / peak);
   }
   std::fflush(stdout);
 
@@ -316,18 +520,28 @@ int main(int argc, char** argv) {
     std::printf("config %s: '%s' (%s), %d frames, text_dim %d, latent [%d, %d], features %d\n", cname.c_str(),
                 dir.c_str(), model.name().c_str(), T, model.text_dim(), model.n_latent(), model.latent_dim(),
                 model.n_features());
+    bool want_components = false;
+    for (const auto& pl : pipelines) want_components |= is_component(pl) && pl != "phase_extraction";
+    LcmComponents lc;
+    const bool have_lc = want_components && LcmComponents::load(model, lc);
+    // The exported inputs belong to the paper model (export_onnx.py runs on it); other configs draw their own.
+    const IoDir none;
+    const IoDir& in = cname == "paper" && T == io.manifest.value("frames", -1) ? io : none;
+    if (!io.dir.empty() && &in != &io)
+      std::printf("  --io %s: not used for config %s (exported for the paper model at %d frames)\n", io.dir.c_str(),
+                  cname.c_str(), io.manifest.value("frames", -1));
+    const int n_tok = model.latent_tokens(T);
+    const bpc::Mat emb = in.input("lcm1", "text_emb", normals(123, 1, model.text_dim(), 0.5f));
+    // z_T of the LCM pipelines when the export gave one (else drawn from the seed), and the components' latent.
+    const bpc::Mat z_given = in.input("lcm1", "z", bpc::Mat());
+    const bpc::Mat z = in.input("denoiser", "z", normals(5, n_tok, model.latent_dim(), 1.0f));
+    bool wrote_io = false;
     for (int nt : threads) {
 #ifdef _OPENMP
       omp_set_num_threads(nt);
 #endif
       bpc::Context ctx(model);
-      bpc::Mat emb(1, model.text_dim());
-      {
-        bpc::Rng rng(123);
-        rng.normal(emb.data(), static_cast<size_t>(emb.size()));
-        emb *= 0.5f;
-      }
-      // Reference motion for the control pipelines (untimed): an LCM generation.
+      // Reference motion for the control pipelines and the phase extraction (untimed): an LCM generation.
       bpc::Mat ref;
       if (model.has_sampler(bpc::SamplerKind::LCM)) {
         bpc::GenerateParams g;
@@ -337,21 +551,36 @@ int main(int argc, char** argv) {
         g.sampler = bpc::SamplerKind::LCM;
         ref = ctx.generate_features(g).features_norm;
       }
+      ref = in.input("lcm1+control", "ref_features", ref);
+      // Component inputs: the LCM step's timestep and guidance, and the control embedding of the reference.
+      bpc::model::Denoiser::Workspace den_ws;
+      bpc::model::PhaseControlNet::Workspace cn_ws;
+      bpc::model::MotionVAE::Workspace vae_ws;
+      std::vector<bpc::Mat> res;
+      bpc::Mat comp_out, control;
+      const bpc::Mat t_in = in.input("denoiser", "timestep", bpc::Mat::Constant(1, 1, static_cast<float>(lc.t)));
+      const bpc::Mat w_in = in.input("denoiser", "guidance", bpc::Mat::Constant(1, 1, static_cast<float>(lc.w)));
+      if (have_lc && lc.has_cn && pe && ref.size()) {
+        lc.cn.control_embedding(model.manifold(ctx.extract_phase(ref)), control, cn_ws);
+        control = in.input("controlnet_denoiser", "control", control);
+      }
       for (const std::string& pl : pipelines) {
         bpc::GenerateParams p;
         p.embedding = emb;
         p.n_frames = T;
         p.seed = 7;
-        bool control = false;
+        bool control_pl = false;
         double flops = 0;
         const json* dj = nullptr;
         const json* cj = nullptr;
+        const bool comp = is_component(pl);
         if (pl == "lcm1" || pl == "lcm1+control") {
           p.sampler = bpc::SamplerKind::LCM;
           p.steps = 1;
+          if (z_given.size()) p.initial_noise = z_given;
           dj = den_lcm;
           cj = cn_lcm;
-          control = pl == "lcm1+control";
+          control_pl = pl == "lcm1+control";
         } else if (pl == "ddim50") {
           p.sampler = bpc::SamplerKind::DDIM;
           p.steps = 50;
@@ -360,8 +589,8 @@ int main(int argc, char** argv) {
           p.sampler = bpc::SamplerKind::Flow;
           dj = den_flow;
           cj = cn_flow;
-          control = pl == "flow+control";
-        } else if (pl == "phase") {  // a component, not an AITS row: phase extraction + manifold only
+          control_pl = pl == "flow+control";
+        } else if (comp) {
           p.sampler = bpc::SamplerKind::LCM;
           p.steps = 1;
           dj = den_lcm;
@@ -370,8 +599,12 @@ int main(int argc, char** argv) {
           std::fprintf(stderr, "bench_aits: unknown pipeline '%s'\n", pl.c_str());
           return 2;
         }
-        if (!model.has_sampler(p.sampler) || !dj || (control && (!model.has_control(p.sampler) || !cj || !pe)) ||
-            (pl == "phase" && (!pe || ref.size() == 0))) {
+        const bool missing =
+            !model.has_sampler(p.sampler) || !dj || (control_pl && (!model.has_control(p.sampler) || !cj || !pe)) ||
+            (pl == "phase_extraction" && (!pe || ref.size() == 0)) ||
+            ((pl == "denoiser" || pl == "vae_decoder") && !have_lc) ||
+            (pl == "controlnet_denoiser" && (!have_lc || !lc.has_cn || control.size() == 0));
+        if (missing) {
           std::printf("  %s %s: the model lacks a component: skipped\n", pl.c_str(), cname.c_str());
           continue;
         }
@@ -379,21 +612,35 @@ int main(int argc, char** argv) {
         const double guidance = model.guidance_for(p);
         const int calls = steps * (p.sampler != bpc::SamplerKind::LCM && guidance != 1.0 ? 2 : 1);
         flops = calls * Flops::denoiser(*dj, true) + Flops::vae_decode(*vae, T);
-        const bool phase_only = pl == "phase";
-        if (phase_only) flops = Flops::phase_extract(*pe, T);
-        if (control) flops += calls * Flops::controlnet_step(*cj) + Flops::control_embedding(*cj, T) +
-                              Flops::phase_extract(*pe, T);
+        if (control_pl) flops += calls * Flops::controlnet_step(*cj) + Flops::control_embedding(*cj, T) +
+                                 Flops::phase_extract(*pe, T);
+        if (pl == "denoiser") flops = Flops::denoiser(*dj, true);
+        if (pl == "controlnet_denoiser") flops = Flops::denoiser(*dj, true) + Flops::controlnet_step(*cj);
+        if (pl == "vae_decoder") flops = Flops::vae_decode(*vae, T);
+        if (pl == "phase_extraction") flops = Flops::phase_extract(*pe, T);
+        const double t_val = t_in(0, 0), w_val = w_in(0, 0);
+        // One timed unit of work; `out` afterwards points at its result (compared between thread counts and
+        // written for --io).
+        const bpc::Mat* out = nullptr;
+        bpc::Mat manifold;
         auto run_once = [&]() {
-          if (phase_only) {
-            const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
-            p.control = model.manifold(ph);
-            return;
+          if (pl == "denoiser") {
+            lc.den.forward(z, t_val, emb, w_val, nullptr, comp_out, den_ws);
+            out = &comp_out;
+          } else if (pl == "controlnet_denoiser") {
+            lc.cn.residuals(z, t_val, emb, control, w_val, lc.strength, res, cn_ws);
+            lc.den.forward(z, t_val, emb, w_val, &res, comp_out, den_ws);
+            out = &comp_out;
+          } else if (pl == "vae_decoder") {
+            lc.vae.decode(z, T, comp_out, vae_ws);
+            out = &comp_out;
+          } else if (pl == "phase_extraction") {
+            manifold = model.manifold(ctx.extract_phase(ref));
+            out = &manifold;
+          } else {
+            if (control_pl) p.control = model.manifold(ctx.extract_phase(ref));
+            out = &ctx.generate_features(p).features_norm;
           }
-          if (control) {
-            const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
-            p.control = model.manifold(ph);
-          }
-          ctx.generate_features(p);
         };
         const bool long_pl = steps > 4;
         const int n_reps = long_pl ? reps_long : reps, n_warm = long_pl ? std::min(warmup, 1) : warmup;
@@ -412,9 +659,9 @@ int main(int argc, char** argv) {
           run_once();
           t.push_back(ms_since(t0));
         }
-        if (!phase_only) {
+        {
           const std::string key = pl + " " + cname;
-          const bpc::Mat& got = ctx.last().features_norm;
+          const bpc::Mat& got = *out;
           bool found = false;
           for (auto& [k, m] : first_out)
             if (k == key) {
@@ -426,10 +673,24 @@ int main(int argc, char** argv) {
               checks.push_back(buf);
             }
           if (!found) first_out.emplace_back(key, got);
+          // bpc's outputs for the exported inputs (first thread count only).
+          if (nt == threads[0] && in.has(pl)) {
+            in.output(pl, pl == "phase_extraction" ? "manifold" : pl == "lcm1" || pl == "lcm1+control" ||
+                                                                      pl == "vae_decoder" ? "features" : "eps",
+                      got);
+            if (pl == "phase_extraction") {
+              const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
+              in.output(pl, "A", ph.A);
+              in.output(pl, "F", ph.F);
+              in.output(pl, "B", ph.B);
+            }
+            wrote_io = true;
+          }
         }
         Row r;
         r.pipeline = pl;
         r.config = cname;
+        r.component = comp;
         r.threads = nt;
         r.reps = n_reps;
         double sum = 0;
@@ -443,31 +704,41 @@ int main(int argc, char** argv) {
         r.allocs = allocs;
         for (auto& s : sgemm)
           if (s.first == nt) r.sgemm = s.second;
+        for (auto& s : fma)
+          if (s.first == nt) r.fma = s.second;
         rows.push_back(r);
-        std::printf("  %-13s %-7s threads=%d  mean %8.2f ms  p50 %8.2f  p90 %8.2f  (%d runs)\n", pl.c_str(),
+        std::printf("  %-19s %-7s threads=%d  mean %8.2f ms  p50 %8.2f  p90 %8.2f  (%d runs)\n", pl.c_str(),
                     cname.c_str(), nt, r.mean, r.p50, r.p90, n_reps);
         std::fflush(stdout);
       }
     }
+    if (wrote_io) std::printf("  bpc's outputs for the exported inputs written to %s (*.bpc.bin)\n", io.dir.c_str());
   }
 
   struct rusage ru {};
   getrusage(RUSAGE_SELF, &ru);
-  std::printf("\n| pipeline | config | threads | mean ms | p50 ms | p90 ms | GFLOP | GFLOP/s | %% of sgemm | heap peak MB | +MB in run | allocs/run |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("\n| row | config | threads | mean ms | p50 ms | p90 ms | GFLOP | GFLOP/s | %% of sgemm | %% of peak FMA "
+              "| heap peak MB | +MB in run | allocs/run |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : rows) {
     const double rate = r.gflop / (r.mean * 1e-3);
-    std::printf("| %s | %s | %d | %.2f | %.2f | %.2f | %.3f | %.1f | %.0f %% | %.1f | %.2f | %.0f |\n",
-                r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean, r.p50, r.p90, r.gflop, rate,
-                100.0 * rate / r.sgemm, r.peak_mb, r.extra_mb, r.allocs);
+    std::printf("| %s%s | %s | %d | %.2f | %.2f | %.2f | %.3f | %.1f | %.0f %% | %.0f %% | %.1f | %.2f | %.0f |\n",
+                r.pipeline.c_str(), r.component ? " (component)" : "", r.config.c_str(), r.threads, r.mean, r.p50,
+                r.p90, r.gflop, rate, 100.0 * rate / r.sgemm, 100.0 * rate / r.fma, r.peak_mb, r.extra_mb, r.allocs);
   }
   std::printf("\nprocess peak RSS (ru_maxrss, all configs loaded in turn): %.1f MB\n",
               static_cast<double>(ru.ru_maxrss) / 1024.0);
   for (const auto& c : checks) std::printf("%s\n", c.c_str());
+  for (const auto& s : fma)
+    std::printf("PEAK threads=%d %.1f GFLOP/s (%s FMA, %d register chains per thread)\n", s.first, s.second, kFmaIsa,
+                kChains);
   for (const auto& s : sgemm)
     std::printf("SGEMM threads=%d %.1f GFLOP/s (aggregate of %d single-threaded Eigen products)\n", s.first,
                 s.second, s.first);
+  // Machine-readable rows: AITS for the pipelines (the format bench_torch.py merges), COMPONENT for the rest.
   for (const Row& r : rows)
-    std::printf("AITS %s %s threads=%d %.1f ms\n", r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean);
+    std::printf("%s %s %s threads=%d %.2f ms p50=%.2f p90=%.2f gflops=%.1f peak=%.0f%%\n",
+                r.component ? "COMPONENT" : "AITS", r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean, r.p50,
+                r.p90, r.gflop / (r.mean * 1e-3), 100.0 * r.gflop / (r.mean * 1e-3) / r.fma);
   return 0;
 }

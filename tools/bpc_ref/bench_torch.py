@@ -10,6 +10,10 @@ torch.set_num_threads(n) (OpenBLAS reads its thread count at load). AITS = text 
 features: sampling + VAE decode; the +control pipelines also time phase extraction of the reference motion, the
 manifold and the phase encoder (as the C++ binary). Text encoding is not timed.
 
+Component rows (as bench_aits's, LCM components, seeded inputs): denoiser (one denoiser_lcm call),
+controlnet_denoiser (controlnet_lcm residuals + one denoiser call), vae_decoder (--frames frames) and
+phase_extraction (five body-part PAEs + manifold).
+
 Prints `TORCH <pipeline> <config> threads=<n> <ms> ms` per row; with --cpp (the output of bench_aits), every
 `AITS ...` line of it again with `torch=<ms> ms ratio=<torch / C++>` appended (ratio > 1: C++ is faster).
 """
@@ -22,6 +26,7 @@ import sys
 import time
 
 PIPELINES = ["lcm1", "lcm1+control", "ddim50", "flow", "flow+control"]
+COMPONENTS = ["denoiser", "controlnet_denoiser", "vae_decoder", "phase_extraction"]
 
 
 def child(args):
@@ -46,7 +51,15 @@ def child(args):
         emb = torch.randn(tdim, generator=g) * 0.5
         with_b = m.extractor.cfg["with_offset"] if m.extractor is not None else False
         ref = m.generate(emb, frames, 99, "lcm", steps=1) if "lcm" in m.denoisers else None
+        comp = component_inputs(m, emb, ref, frames, with_b)
         for pl in args.pipelines:
+            if pl in COMPONENTS:
+                run_once = component_run(m, pl, comp, ref, with_b)
+                if run_once is None:
+                    print("  %s %s: the model lacks a component: skipped" % (pl, cname), file=sys.stderr)
+                    continue
+                out.append(time_row(run_once, pl, cname, n, args.reps, args.warmup, True))
+                continue
             control = pl.endswith("+control")
             sampler = {"lcm1": "lcm", "lcm1+control": "lcm", "ddim50": "ddim"}.get(pl, "flow")
             kind = {"ddim": "ddpm"}.get(sampler, sampler)
@@ -63,21 +76,68 @@ def child(args):
                     return m.generate(emb, frames, 7, sampler, steps=steps, phase=phase)
 
             long_pl = sampler != "lcm"
-            reps = args.reps_long if long_pl else args.reps
-            for _ in range(min(args.warmup, 1) if long_pl else args.warmup):
-                run_once()
-            ts = []
-            for _ in range(reps):
-                t0 = time.perf_counter()
-                run_once()
-                ts.append((time.perf_counter() - t0) * 1e3)
-            a = np.array(ts)
-            row = {"pipeline": pl, "config": cname, "threads": n, "mean": float(a.mean()),
-                   "p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90)), "reps": reps}
-            print("  torch %-13s %-7s threads=%d  mean %8.2f ms  p50 %8.2f  p90 %8.2f  (%d runs)"
-                  % (pl, cname, n, row["mean"], row["p50"], row["p90"], reps), file=sys.stderr, flush=True)
-            out.append(row)
+            out.append(time_row(run_once, pl, cname, n, args.reps_long if long_pl else args.reps,
+                                min(args.warmup, 1) if long_pl else args.warmup, False))
     print(json.dumps(out))
+
+
+def time_row(run_once, pl, cname, n, reps, warmup, component):
+    """Warm-up, then `reps` timed calls of run_once: the row dict (ms)."""
+    import numpy as np
+
+    for _ in range(warmup):
+        run_once()
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        run_once()
+        ts.append((time.perf_counter() - t0) * 1e3)
+    a = np.array(ts)
+    row = {"pipeline": pl, "config": cname, "threads": n, "mean": float(a.mean()), "component": component,
+           "p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90)), "reps": reps}
+    print("  torch %-19s %-7s threads=%d  mean %8.2f ms  p50 %8.2f  p90 %8.2f  (%d runs)"
+          % (pl, cname, n, row["mean"], row["p50"], row["p90"], reps), file=sys.stderr, flush=True)
+    return row
+
+
+def component_inputs(m, emb, ref, frames, with_b):
+    """Seeded inputs of the component rows: LCM's timestep and w, a latent, the reference's control embedding."""
+    import torch
+
+    from .phase import manifold
+
+    n, ld = m.vae.tokens_for(frames), m.vae.cfg["latent_dim"]
+    g = torch.Generator().manual_seed(5)
+    c = {"z": torch.randn(1, n, ld, generator=g), "emb": emb[None], "frames": frames,
+         "t": torch.tensor([float(m.meta["schedule"]["lcm_timesteps"]["1"][0])]),
+         "w": torch.tensor([float(m.meta["sampling"]["lcm_guidance"])]),
+         "strength": float(m.meta["sampling"]["control_strength"]), "control": None}
+    if ref is not None and m.extractor is not None and "lcm" in m.controlnets:
+        with torch.no_grad():
+            ph = manifold(m.extract_phase(ref), with_b)[None]
+            c["control"] = m.controlnets["lcm"].control_embedding(ph, torch.tensor([frames]))
+    return c
+
+
+def component_run(m, name, c, ref, with_b):
+    """The timed call of component row `name` (None when the model lacks what it needs)."""
+    import torch
+
+    from .phase import manifold
+
+    den, cn = m.denoisers.get("lcm"), m.controlnets.get("lcm")
+    if name == "denoiser" and den is not None:
+        return torch.no_grad()(lambda: den(c["z"], c["t"], c["emb"], guidance=c["w"]))
+    if name == "controlnet_denoiser" and den is not None and cn is not None and c["control"] is not None:
+        def run():
+            res = cn(c["z"], c["t"], c["emb"], c["control"], guidance=c["w"], strength=c["strength"])
+            return den(c["z"], c["t"], c["emb"], guidance=c["w"], residuals=res)
+        return torch.no_grad()(run)
+    if name == "vae_decoder":
+        return torch.no_grad()(lambda: m.vae.decode(c["z"], c["frames"]))
+    if name == "phase_extraction" and m.extractor is not None and ref is not None:
+        return torch.no_grad()(lambda: manifold(m.extract_phase(ref), with_b))
+    return None
 
 
 def main(argv=None):
@@ -85,7 +145,7 @@ def main(argv=None):
     ap.add_argument("--paper", default="build-bench/paper_model")
     ap.add_argument("--shipped", default="data/model")
     ap.add_argument("--threads", default="1,2")
-    ap.add_argument("--pipelines", default=",".join(PIPELINES))
+    ap.add_argument("--pipelines", default=",".join(PIPELINES + COMPONENTS))
     ap.add_argument("--reps", type=int, default=20)
     ap.add_argument("--reps-long", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=3)
