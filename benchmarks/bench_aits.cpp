@@ -16,6 +16,8 @@
 //   AITS <pipeline> <config> threads=<n> <ms> ms
 #include <malloc.h>
 #include <sys/resource.h>
+#include <unistd.h>
+#include <zlib.h>
 
 #if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
 #include <immintrin.h>
@@ -28,7 +30,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -42,6 +46,11 @@
 #include "bpc/core/weights.hpp"
 #include "bpc/model/all.hpp"
 #include "bpc/pipeline.hpp"
+
+namespace bpc::detail {
+// The loader's checksum (src/pipeline.cpp), reused to write model.json for --paper random.
+std::string sha256_hex(const std::string& bytes);
+}  // namespace bpc::detail
 
 // ---- heap counter: glibc malloc interposition (live bytes, peak, number of allocations) ----------------------
 extern "C" {
@@ -413,6 +422,170 @@ bool is_component(const std::string& name) {
   return name == "denoiser" || name == "controlnet_denoiser" || name == "vae_decoder" || name == "phase_extraction";
 }
 
+// ---- --paper random: the paper-size model from seeded random weights, written by this binary ----------------
+// The sizes of tools/bpc_ref/make_paper_model.py (docs/performance.md, "The paper-size model"); the weights are
+// WeightMap::synthetic's (uniform in +-1/sqrt(last dim), deterministic in seed and name), not PyTorch's
+// initialisation, so the numbers differ from the Python model's but the work is the same. The model is written
+// as a model directory (.npz per component + model.json with checksums) and loaded by bpc::Model::load like
+// any other: the rows then run exactly the library's code. The ORT / PyTorch comparison (scripts/bench_aits.sh)
+// keeps the Python-made directory, so that all three run the same weights.
+namespace paper {
+constexpr int kD = 256, kHeads = 4, kFF = 1024, kLayers = 9, kNLatent = 16, kLatentDim = 32, kMaxFrames = 196,
+              kNFeats = 257, kTimeDim = 768, kGuidanceDim = 256, kTextDim = 768;
+
+json denoiser_cfg(int guidance_dim) {
+  return {{"n_latent", kNLatent}, {"latent_dim", kLatentDim}, {"d_model", kD}, {"n_heads", kHeads}, {"ff_size", kFF},
+          {"n_layers", kLayers}, {"text_dim", kTextDim}, {"time_dim", kTimeDim}, {"guidance_dim", guidance_dim}};
+}
+json controlnet_cfg(int guidance_dim) {
+  return {{"denoiser", denoiser_cfg(guidance_dim)},
+          {"cond_hidden", kD},
+          {"phase_encoder",
+           {{"phase_dim", 5 * 2 * 2}, {"channels", {64, 64}}, {"kernel", 3}, {"n_latent", kNLatent},
+            {"latent_dim", kLatentDim}}}};
+}
+// bpc_ref.train.part_feature_indices: each body part's root-frame joint velocities (local_vel group, 3 per joint).
+json part_features(const json& skel) {
+  int start = -1;
+  for (const auto& g : skel["feature_groups"])
+    if (g["name"] == "local_vel") start = g["start"];
+  std::vector<std::string> joints = skel["joints"];
+  json parts = json::object();
+  for (const char* p : {"left_up", "right_up", "left_low", "right_low", "trunk"}) {
+    json idx = json::array();
+    for (const auto& j : skel["body_parts"][p]) {
+      const auto at = std::find(joints.begin(), joints.end(), j.get<std::string>()) - joints.begin();
+      for (int c = 0; c < 3; ++c) idx.push_back(start + 3 * static_cast<int>(at) + c);
+    }
+    parts[p] = idx;
+  }
+  return parts;
+}
+
+void put(std::string& b, std::uint64_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i) b.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+// An uncompressed .npz (zip, stored entries) of float32 arrays; what bpc::NpzFile reads.
+std::string npz_bytes(const std::map<std::string, bpc::NpyArray>& arrays) {
+  std::string zip, dir;
+  int n = 0;
+  for (const auto& [name, a] : arrays) {
+    std::string shape = "(";
+    for (auto d : a.shape) shape += std::to_string(d) + ", ";
+    if (a.shape.size() > 1) shape.resize(shape.size() - 2);
+    else if (a.shape.size() == 1) shape.resize(shape.size() - 1);
+    shape += ")";
+    std::string h = "{'descr': '<f4', 'fortran_order': False, 'shape': " + shape + ", }";
+    while ((10 + h.size() + 1) % 64) h += ' ';
+    h += '\n';
+    std::string npy = "\x93NUMPY\x01";
+    npy.push_back('\0');
+    put(npy, h.size(), 2);
+    npy += h;
+    npy.append(reinterpret_cast<const char*>(a.raw.data()), a.raw.size());
+    const std::string file = name + ".npy";
+    const auto crc = static_cast<std::uint32_t>(
+        crc32(0L, reinterpret_cast<const Bytef*>(npy.data()), static_cast<uInt>(npy.size())));
+    const auto off = static_cast<std::uint32_t>(zip.size());
+    put(zip, 0x04034b50, 4), put(zip, 20, 2), put(zip, 0, 2), put(zip, 0, 2), put(zip, 0, 4);  // local header
+    put(zip, crc, 4), put(zip, npy.size(), 4), put(zip, npy.size(), 4), put(zip, file.size(), 2), put(zip, 0, 2);
+    zip += file + npy;
+    put(dir, 0x02014b50, 4), put(dir, 20, 2), put(dir, 20, 2), put(dir, 0, 2), put(dir, 0, 2), put(dir, 0, 4);
+    put(dir, crc, 4), put(dir, npy.size(), 4), put(dir, npy.size(), 4), put(dir, file.size(), 2), put(dir, 0, 2);
+    put(dir, 0, 2), put(dir, 0, 2), put(dir, 0, 2), put(dir, 0, 4), put(dir, off, 4);
+    dir += file;
+    ++n;
+  }
+  const auto at = static_cast<std::uint32_t>(zip.size());
+  zip += dir;
+  put(zip, 0x06054b50, 4), put(zip, 0, 2), put(zip, 0, 2), put(zip, n, 2), put(zip, n, 2);
+  put(zip, dir.size(), 4), put(zip, at, 4), put(zip, 0, 2);
+  return zip;
+}
+
+void write_file(const std::string& path, const std::string& bytes) {
+  std::ofstream f(path, std::ios::binary);
+  f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!f) {
+    std::fprintf(stderr, "bench_aits: cannot write %s\n", path.c_str());
+    std::exit(1);
+  }
+}
+
+// Writes the model into `dir` (created); `skeleton` is data/skeleton.json.
+void write_random_model(const std::string& dir, const std::string& skeleton, std::uint64_t seed) {
+  std::filesystem::create_directories(dir);
+  const json skel = json::parse(std::ifstream(skeleton));
+  const std::vector<std::string> words = {"<pad>", "<unk>", "a",     "person", "walks", "forward", "runs",
+                                          "jumps", "waves", "the",   "right",  "left",  "hand",    "and",
+                                          "turns", "around", "kicks", "dances", "slowly", "quickly"};
+  const json comps = {
+      {"vae",
+       {{"nfeats", kNFeats}, {"d_model", kD}, {"n_heads", kHeads}, {"ff_size", kFF}, {"n_layers", kLayers},
+        {"n_latent", kNLatent}, {"latent_dim", kLatentDim}, {"max_frames", kMaxFrames}}},
+      {"text_encoder",
+       {{"vocab_size", words.size()}, {"d_model", kD}, {"n_heads", kHeads}, {"ff_size", kFF}, {"n_layers", 3},
+        {"max_words", 24}, {"text_dim", kTextDim}}},
+      {"denoiser_ddpm", denoiser_cfg(0)},
+      {"denoiser_lcm", denoiser_cfg(kGuidanceDim)},
+      {"denoiser_flow", denoiser_cfg(0)},
+      {"phase_extractor",
+       {{"parts", part_features(skel)},
+        {"with_offset", false},
+        {"pae", {{"hidden", 16}, {"channels", 2}, {"window", 41}, {"fps", 20}}}}},
+      {"controlnet_lcm", controlnet_cfg(kGuidanceDim)},
+      {"controlnet_flow", controlnet_cfg(0)}};
+  json meta = {{"name", "bpc-paper-size-random-cpp"},
+               {"format_version", bpc::kModelFormatVersion},
+               {"fps", 20},
+               {"licence", "random weights (benchmark only)"},
+               {"skeleton", "skeleton.json"},
+               {"vocabulary", words},
+               {"unconditional_text", "zeros"},
+               {"schedule",
+                {{"num_train_steps", 1000}, {"beta_start", 0.00085}, {"beta_end", 0.012},
+                 {"beta_schedule", "scaled_linear"}, {"ddim_steps_offset", 1},
+                 {"lcm_timesteps", {{"1", {799}}, {"2", {699, 299}}, {"4", {699, 399, 299, 299}}}},
+                 {"lcm_sigma_data", 0.5}, {"lcm_timestep_scaling", 10.0}, {"flow_time_scale", 1000.0}}},
+               {"sampling",
+                {{"ddim_steps", 50}, {"ddim_guidance", 7.5}, {"lcm_steps", 1}, {"lcm_guidance", 7.5},
+                 {"flow_steps", 20}, {"flow_guidance", 5.0}, {"control_strength", 1.0}}},
+               {"components", json::object()}};
+  auto add = [&](const std::string& file, const std::string& bytes) {
+    write_file(dir + "/" + file, bytes);
+    return json{{"file", file}, {"sha256", bpc::detail::sha256_hex(bytes)}};
+  };
+  {
+    std::map<std::string, bpc::NpyArray> st;
+    st.emplace("mean", bpc::make_f32_array({kNFeats}, std::vector<float>(kNFeats, 0.0f)));
+    st.emplace("std", bpc::make_f32_array({kNFeats}, std::vector<float>(kNFeats, 1.0f)));
+    meta["motion_stats"] = add("motion_stats.npz", npz_bytes(st));
+  }
+  std::uint64_t s = seed;
+  for (auto it = comps.begin(); it != comps.end(); ++it) {
+    const std::string& name = it.key();
+    // Building the component from a synthetic map makes every tensor it takes, with its name and shape.
+    bpc::WeightMap w = bpc::WeightMap::synthetic(++s);
+    const bpc::Config cfg = bpc::Config::parse(it.value().dump(), name);
+    if (name == "vae") bpc::model::MotionVAE(cfg, w);
+    else if (name == "text_encoder") bpc::model::TextEncoder(cfg, w);
+    else if (name.rfind("denoiser_", 0) == 0) bpc::model::Denoiser(cfg, w);
+    else if (name.rfind("controlnet_", 0) == 0) bpc::model::PhaseControlNet(cfg, w);
+    else bpc::model::PhaseExtractor(cfg, w);
+    std::map<std::string, bpc::NpyArray> tensors = w.synthetic_tensors();
+    if (name == "vae") {  // latent statistics as make_paper_model.py: mean 0, std 1
+      tensors["latent_mean"] = bpc::make_f32_array({kNLatent, kLatentDim}, std::vector<float>(kNLatent * kLatentDim, 0.0f));
+      tensors["latent_std"] = bpc::make_f32_array({kNLatent, kLatentDim}, std::vector<float>(kNLatent * kLatentDim, 1.0f));
+    }
+    json entry = add(name + ".npz", npz_bytes(tensors));
+    entry["config"] = it.value();
+    meta["components"][name] = entry;
+  }
+  std::filesystem::copy_file(skeleton, dir + "/skeleton.json", std::filesystem::copy_options::overwrite_existing);
+  write_file(dir + "/model.json", meta.dump(1));
+}
+}  // namespace paper
+
 void usage() {
   std::puts(
       "bench_aits [--paper DIR] [--shipped DIR] [--threads 1,2] [--reps 20] [--warmup 3] [--frames 196]\n"
@@ -423,13 +596,16 @@ void usage() {
       "  phase_extraction (five body-part PAEs + manifold; `phase` is an alias).\n"
       "  --io DIR: the ONNX export's directory (tools/bpc_ref/export_onnx.py): the paper config's rows take its\n"
       "  saved inputs, and bpc's outputs for them are written there as <graph>.<tensor>.bpc.bin.\n"
-      "  --reps-long: repetitions for the long pipelines (ddim50, flow, flow+control); an empty DIR skips a config.");
+      "  --reps-long: repetitions for the long pipelines (ddim50, flow, flow+control); an empty DIR skips a config.\n"
+      "  --paper random[:SEED]: the paper-size model from seeded random weights made here (no Python needed), written\n"
+      "  to --random-dir (default: a temporary directory, removed at exit); --skeleton: data/skeleton.json.");
 }
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  std::string paper_dir = "build-bench/paper_model", shipped_dir = "data/model", io_dir;
+static int run(int argc, char** argv) {
+  std::string paper_dir = "build-bench/paper_model", shipped_dir = "data/model", io_dir, random_dir;
+  std::string skeleton = BPC_SOURCE_DIR "/data/skeleton.json";
   std::vector<int> threads = {1, 2};
   std::vector<std::string> pipelines = {"lcm1",     "lcm1+control",        "ddim50",      "flow",
                                         "flow+control", "denoiser", "controlnet_denoiser", "vae_decoder",
@@ -458,6 +634,8 @@ int main(int argc, char** argv) {
     else if (a == "--sgemm-seconds") sgemm_seconds = std::stod(next());
     else if (a == "--fma-seconds") fma_seconds = std::stod(next());
     else if (a == "--io") io_dir = next();
+    else if (a == "--random-dir") random_dir = next();
+    else if (a == "--skeleton") skeleton = next();
     else {
       usage();
       return a == "--help" || a == "-h" ? 0 : 2;
@@ -465,6 +643,26 @@ int main(int argc, char** argv) {
   }
   for (auto& pl : pipelines)
     if (pl == "phase") pl = "phase_extraction";
+  // --paper random[:SEED]: write the random model first, then load it as any model directory.
+  struct RemoveAtExit {
+    std::string dir;
+    ~RemoveAtExit() {
+      std::error_code ec;
+      if (!dir.empty()) std::filesystem::remove_all(dir, ec);
+    }
+  } tmp_model;
+  if (paper_dir.rfind("random", 0) == 0) {
+    const std::uint64_t seed = paper_dir.size() > 7 ? std::stoull(paper_dir.substr(7)) : 0;
+    if (random_dir.empty()) {
+      random_dir = (std::filesystem::temp_directory_path() / ("bpc-paper-random-" + std::to_string(getpid()))).string();
+      tmp_model.dir = random_dir;
+    }
+    const auto t0 = Clock::now();
+    paper::write_random_model(random_dir, skeleton, seed);
+    std::printf("paper model: random weights (seed %llu) made here, written to %s in %.1f s\n",
+                static_cast<unsigned long long>(seed), random_dir.c_str(), ms_since(t0) * 1e-3);
+    paper_dir = random_dir;
+  }
   IoDir io;
   if (!io_dir.empty()) {
     std::ifstream f(io_dir + "/manifest.json");
@@ -526,10 +724,11 @@ int main(int argc, char** argv) {
     const bool have_lc = want_components && LcmComponents::load(model, lc);
     // The exported inputs belong to the paper model (export_onnx.py runs on it); other configs draw their own.
     const IoDir none;
-    const IoDir& in = cname == "paper" && T == io.manifest.value("frames", -1) ? io : none;
+    const int io_frames = io.dir.empty() ? -1 : io.manifest.value("frames", -1);
+    const IoDir& in = cname == "paper" && T == io_frames ? io : none;
     if (!io.dir.empty() && &in != &io)
       std::printf("  --io %s: not used for config %s (exported for the paper model at %d frames)\n", io.dir.c_str(),
-                  cname.c_str(), io.manifest.value("frames", -1));
+                  cname.c_str(), io_frames);
     const int n_tok = model.latent_tokens(T);
     const bpc::Mat emb = in.input("lcm1", "text_emb", normals(123, 1, model.text_dim(), 0.5f));
     // z_T of the LCM pipelines when the export gave one (else drawn from the seed), and the components' latent.
@@ -741,4 +940,13 @@ int main(int argc, char** argv) {
                 r.component ? "COMPONENT" : "AITS", r.pipeline.c_str(), r.config.c_str(), r.threads, r.mean, r.p50,
                 r.p90, r.gflop / (r.mean * 1e-3), 100.0 * r.gflop / (r.mean * 1e-3) / r.fma);
   return 0;
+}
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);  // unwinds on an error, so --paper random's temporary model is removed
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_aits: %s\n", e.what());
+    return 1;
+  }
 }

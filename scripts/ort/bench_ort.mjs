@@ -3,9 +3,9 @@
 //
 //   node scripts/ort/bench_ort.mjs --dir build-bench/onnx --threads 1,2 --reps 20 --warmup 3 [--json ort.json]
 //
-// onnxruntime-node is resolved from $ORT_NODE_MODULES (scripts/bench_aits.sh installs it into build-bench/ort
-// with `npm install --ignore-scripts`: the native binding and libonnxruntime ship in the package, the install
-// script only fetches optional GPU providers) or from the usual node_modules lookup.
+// onnxruntime-node is resolved from $BPC_ORT_DIR/node_modules (scripts/bench_aits.sh installs it into
+// build-bench/ort with `npm install --ignore-scripts`: the native binding and libonnxruntime ship in the package,
+// the install script only fetches optional GPU providers) or, unset, by the usual node_modules lookup.
 //
 // One session per graph and thread count: graphOptimizationLevel 'all', executionMode 'sequential',
 // intraOpNumThreads = n, interOpNumThreads 1. Warm-up runs, then --reps timed runs of session.run on the saved
@@ -41,8 +41,7 @@ function parseArgs(argv) {
 }
 
 function loadOrt() {
-  const base = process.env.ORT_NODE_MODULES ? resolve(process.env.ORT_NODE_MODULES, 'package.json')
-                                            : import.meta.url;
+  const base = process.env.BPC_ORT_DIR ? resolve(process.env.BPC_ORT_DIR, 'package.json') : import.meta.url;
   return createRequire(base)('onnxruntime-node');
 }
 

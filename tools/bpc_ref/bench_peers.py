@@ -23,13 +23,16 @@ ROW = re.compile(r"^(AITS|COMPONENT) (\S+) (\S+) threads=(\d+) ([0-9.]+) ms")
 
 
 def read_cpp(path):
-    rows = {}
+    """(row, config, threads) -> (ms, component), and bench_aits's PEAK / SGEMM lines."""
+    rows, rates = {}, []
     if path and os.path.exists(path):
         for line in open(path):
+            if line.startswith(("PEAK ", "SGEMM ")):
+                rates.append(line.rstrip())
             mt = ROW.match(line.strip())
             if mt:
                 rows[(mt.group(2), mt.group(3), int(mt.group(4)))] = (float(mt.group(5)), mt.group(1) == "COMPONENT")
-    return rows
+    return rows, rates
 
 
 def read_json(path):
@@ -69,8 +72,13 @@ def main(argv=None):
     ap.add_argument("--torch", default="build-bench/bench_torch.json")
     ap.add_argument("--ort", default="build-bench/bench_ort.json")
     ap.add_argument("--onnx", default="build-bench/onnx")
+    ap.add_argument("--notes", default=None, help="text printed first (bench_aits.sh: the load and CPU stamps)")
     args = ap.parse_args(argv)
-    cpp = read_cpp(args.cpp)
+    cpp, rates = read_cpp(args.cpp)
+    if args.notes and os.path.exists(args.notes):
+        print("\n# conditions\n" + open(args.notes).read().rstrip())
+    for line in rates:
+        print(line)
     torch_rows = {(r["pipeline"], r["config"], r["threads"]): r["mean"] for r in read_json(args.torch) or []}
     ort = read_json(args.ort) or {"rows": [], "diffs": []}
     # The ONNX graphs are exported from the paper model.

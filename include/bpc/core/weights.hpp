@@ -42,6 +42,10 @@ class WeightMap {
     return m;
   }
 
+  /// The tensors a synthetic() map has invented so far (full names, stored PyTorch layout; empty for a loaded
+  /// map): after building a component from it, every tensor that component has, e.g. to write them to an .npz.
+  const std::map<std::string, NpyArray>& synthetic_tensors() const { return st_->made; }
+
   /// A view whose names are relative to `prefix` + names (e.g. w.scope("denoiser.").scope("norm.")).
   WeightMap scope(const std::string& prefix) const {
     WeightMap v(*this);
