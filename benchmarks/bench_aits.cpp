@@ -1,19 +1,27 @@
-// bench_aits - AITS (average inference time per sentence, MLD / MotionLCM Table 1) of the bpc pipeline.
+// bench_aits - AITS (average inference time per sentence, MLD / MotionLCM Table 1) of the bpc pipeline, its
+// components, and the machine's peak rates.
 //
 // AITS here = the time from a given text EMBEDDING to the normalised motion features: sampling (every
 // denoiser / ControlNet call) + latent un-normalisation + VAE decode, as MLD and MotionLCM define it. Text
 // encoding is NOT included (the embedding is passed in, as MotionLCM's AITS excludes CLIP). The `+control`
 // pipelines also time the phase extraction of the reference motion (5 body-part PAEs, window 41), the phase
 // manifold and the phase encoder (control embedding). Kinematics (joints, rotations) are not included.
+// Component rows (LCM's networks, timed the same way): denoiser (one call), controlnet_denoiser (ControlNet
+// residuals + one denoiser call), vae_decoder (--frames frames), phase_extraction (five PAEs + manifold).
 //
 //   ./build-bench/bench_aits --paper build-bench/paper_model --shipped data/model --threads 1,2 --reps 20
+//   ./build-bench/bench_aits --paper random --shipped ""       # paper size from random weights made here
+//   ./build-bench/bench_aits ... --io build-bench/onnx          # the ONNX export's inputs; bpc's outputs written
 //
-// Per pipeline / config / thread count: mean, p50, p90 over --reps runs after --warmup runs; from one extra
-// run, the heap peak (model weights + workspaces + temporaries: a malloc counter compiled into this binary),
-// how much of it that run added above the heap in use before it, and its number of heap allocations;
-// achieved GFLOP/s (analytic FLOP count of the matrix products from the model's config) against Eigen's
-// sgemm rate measured in the same run; and the largest difference between thread counts of the output. Then one line per row, exactly:
-//   AITS <pipeline> <config> threads=<n> <ms> ms
+// First, per thread count: the peak FMA rate (independent FMA chains in registers, AVX-512 / AVX2) and Eigen's
+// sgemm rate. Per row / config / thread count: mean, p50, p90 over --reps runs after --warmup runs; from one
+// extra run, the heap peak (model weights + workspaces + temporaries: a malloc counter compiled into this
+// binary), how much of it that run added above the heap in use before it, and its number of heap allocations;
+// achieved GFLOP/s (analytic FLOP count of the matrix products from the model's config) as % of the sgemm
+// rate and of the peak FMA rate; and the largest difference between thread counts of the output. Then one
+// line per row (scripts/bench_aits.sh and bpc_ref.bench_torch / bench_peers read them):
+//   AITS <pipeline> <config> threads=<n> <ms> ms p50=<ms> p90=<ms> gflops=<x> peak=<%>
+//   COMPONENT <component> <config> threads=<n> <ms> ms p50=<ms> p90=<ms> gflops=<x> peak=<%>
 #include <malloc.h>
 #include <sys/resource.h>
 #include <unistd.h>
