@@ -21,7 +21,7 @@ import { join, resolve } from 'node:path';
 import { performance } from 'node:perf_hooks';
 
 function parseArgs(argv) {
-  const a = { dir: 'build-bench/onnx', threads: [1, 2], reps: 20, repsLong: 5, warmup: 3, graphs: null, json: null };
+  const a = { dir: 'build-bench/onnx', threads: [1, 2], reps: 20, warmup: 3, graphs: null, json: null };
   for (let i = 2; i < argv.length; ++i) {
     const k = argv[i], v = argv[i + 1];
     if (k === '--dir') a.dir = v;
