@@ -41,6 +41,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -389,7 +390,7 @@ struct IoDir {
 };
 
 // The LCM components the component rows run, built from the model directory's files (Model keeps its own
-// private; the extra copy costs memory, not time).
+// private; the extra copy costs memory, ~100 MB at paper size, not time).
 struct LcmComponents {
   bpc::model::Denoiser den;
   bpc::model::PhaseControlNet cn;
@@ -726,10 +727,6 @@ static int run(int argc, char** argv) {
     std::printf("config %s: '%s' (%s), %d frames, text_dim %d, latent [%d, %d], features %d\n", cname.c_str(),
                 dir.c_str(), model.name().c_str(), T, model.text_dim(), model.n_latent(), model.latent_dim(),
                 model.n_features());
-    bool want_components = false;
-    for (const auto& pl : pipelines) want_components |= is_component(pl) && pl != "phase_extraction";
-    LcmComponents lc;
-    const bool have_lc = want_components && LcmComponents::load(model, lc);
     // The exported inputs belong to the paper model (export_onnx.py runs on it); other configs draw their own.
     const IoDir none;
     const int io_frames = io.dir.empty() ? -1 : io.manifest.value("frames", -1);
@@ -765,12 +762,26 @@ static int run(int argc, char** argv) {
       bpc::model::MotionVAE::Workspace vae_ws;
       std::vector<bpc::Mat> res;
       bpc::Mat comp_out, control;
-      const bpc::Mat t_in = in.input("denoiser", "timestep", bpc::Mat::Constant(1, 1, static_cast<float>(lc.t)));
-      const bpc::Mat w_in = in.input("denoiser", "guidance", bpc::Mat::Constant(1, 1, static_cast<float>(lc.w)));
-      if (have_lc && lc.has_cn && pe && ref.size()) {
-        lc.cn.control_embedding(model.manifold(ctx.extract_phase(ref)), control, cn_ws);
-        control = in.input("controlnet_denoiser", "control", control);
-      }
+      // The component rows' own copy of the LCM networks: loaded at the first component row of this thread count
+      // and freed after the last, so that the pipeline rows before it (the default order) keep the heap figures
+      // of the library alone. Also the control embedding of the reference and the LCM step's timestep and w.
+      std::unique_ptr<LcmComponents> lc;
+      bool lc_tried = false;
+      double t_val = 0, w_val = 0;
+      auto components = [&]() -> LcmComponents* {
+        if (lc_tried) return lc.get();
+        lc_tried = true;
+        auto c = std::make_unique<LcmComponents>();
+        if (!LcmComponents::load(model, *c)) return nullptr;
+        lc = std::move(c);
+        t_val = in.input("denoiser", "timestep", bpc::Mat::Constant(1, 1, static_cast<float>(lc->t)))(0, 0);
+        w_val = in.input("denoiser", "guidance", bpc::Mat::Constant(1, 1, static_cast<float>(lc->w)))(0, 0);
+        if (lc->has_cn && pe && ref.size()) {
+          lc->cn.control_embedding(model.manifold(ctx.extract_phase(ref)), control, cn_ws);
+          control = in.input("controlnet_denoiser", "control", control);
+        }
+        return lc.get();
+      };
       for (const std::string& pl : pipelines) {
         bpc::GenerateParams p;
         p.embedding = emb;
@@ -809,8 +820,8 @@ static int run(int argc, char** argv) {
         const bool missing =
             !model.has_sampler(p.sampler) || !dj || (control_pl && (!model.has_control(p.sampler) || !cj || !pe)) ||
             (pl == "phase_extraction" && (!pe || ref.size() == 0)) ||
-            ((pl == "denoiser" || pl == "vae_decoder") && !have_lc) ||
-            (pl == "controlnet_denoiser" && (!have_lc || !lc.has_cn || control.size() == 0));
+            ((pl == "denoiser" || pl == "vae_decoder") && !components()) ||
+            (pl == "controlnet_denoiser" && (!components() || !lc->has_cn || control.size() == 0));
         if (missing) {
           std::printf("  %s %s: the model lacks a component: skipped\n", pl.c_str(), cname.c_str());
           continue;
@@ -825,21 +836,20 @@ static int run(int argc, char** argv) {
         if (pl == "controlnet_denoiser") flops = Flops::denoiser(*dj, true) + Flops::controlnet_step(*cj);
         if (pl == "vae_decoder") flops = Flops::vae_decode(*vae, T);
         if (pl == "phase_extraction") flops = Flops::phase_extract(*pe, T);
-        const double t_val = t_in(0, 0), w_val = w_in(0, 0);
         // One timed unit of work; `out` afterwards points at its result (compared between thread counts and
         // written for --io).
         const bpc::Mat* out = nullptr;
         bpc::Mat manifold;
         auto run_once = [&]() {
           if (pl == "denoiser") {
-            lc.den.forward(z, t_val, emb, w_val, nullptr, comp_out, den_ws);
+            lc->den.forward(z, t_val, emb, w_val, nullptr, comp_out, den_ws);
             out = &comp_out;
           } else if (pl == "controlnet_denoiser") {
-            lc.cn.residuals(z, t_val, emb, control, w_val, lc.strength, res, cn_ws);
-            lc.den.forward(z, t_val, emb, w_val, &res, comp_out, den_ws);
+            lc->cn.residuals(z, t_val, emb, control, w_val, lc->strength, res, cn_ws);
+            lc->den.forward(z, t_val, emb, w_val, &res, comp_out, den_ws);
             out = &comp_out;
           } else if (pl == "vae_decoder") {
-            lc.vae.decode(z, T, comp_out, vae_ws);
+            lc->vae.decode(z, T, comp_out, vae_ws);
             out = &comp_out;
           } else if (pl == "phase_extraction") {
             manifold = model.manifold(ctx.extract_phase(ref));
