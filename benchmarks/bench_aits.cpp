@@ -892,9 +892,7 @@ static int run(int argc, char** argv) {
           if (!found) first_out.emplace_back(key, got);
           // bpc's outputs for the exported inputs (first thread count only).
           if (nt == threads[0] && in.has(pl)) {
-            in.output(pl, pl == "phase_extraction" ? "manifold" : pl == "lcm1" || pl == "lcm1+control" ||
-                                                                      pl == "vae_decoder" ? "features" : "eps",
-                      got);
+            in.output(pl, in.manifest["graphs"][pl]["outputs"][0]["name"], got);  // the row's result is the first
             if (pl == "phase_extraction") {
               const bpc::phase::PhaseParams ph = ctx.extract_phase(ref);
               in.output(pl, "A", ph.A);

@@ -14,7 +14,8 @@ Graphs (inputs -> outputs; T = --frames, n x l = the latent, D = features, P = t
                        body-part PAE encoders over the window centred on every frame + FFT parameters (S is
                        left out: ONNX has no atan2; the manifold takes cos / sin of the shift directly)
   lcm1                 text_emb, z_T [1, n, l] -> features [1, T, D]: 1 LCM step (t = lcm_timesteps["1"],
-                       w = lcm_guidance), latent un-normalisation, VAE decode
+                       w = lcm_guidance), latent un-normalisation, VAE decode (the saved z_T is
+                       bpc_ref.rng.Rng(--seed)'s, as bpc's C++ draws it)
   lcm1+control         text_emb, z_T, ref_features [1, T, D] -> features: phase_extraction + manifold + phase
                        encoder / control MLP + ControlNet + denoiser + un-normalisation + decode
 
@@ -39,6 +40,7 @@ import torch.nn.functional as F
 
 from .phase import PARTS
 from .pipeline import Model
+from .rng import Rng
 from .schedule import lcm_boundary
 
 OPSET = 17
@@ -244,10 +246,11 @@ def main(argv=None):
     tdim = comps["text_encoder"]["config"]["text_dim"]
     s, sch = m.meta["sampling"], m.meta["schedule"]
 
-    # Seeded inputs, shared by the graphs so that the components see the pipeline's kind of values.
+    # Seeded inputs, shared by the graphs so that the components see the pipeline's kind of values. z is the
+    # pipeline's z_T for --seed (bpc_ref.rng, the stream bpc's C++ draws too).
     g = torch.Generator().manual_seed(args.seed)
     emb = torch.randn(1, tdim, generator=g) * 0.5
-    z = torch.randn(1, n, ld, generator=g)
+    z = torch.from_numpy(Rng(args.seed).normal(n * ld)).reshape(1, n, ld)
     t_lcm = torch.tensor([float(sch["lcm_timesteps"]["1"][0])])
     w = torch.tensor([float(s["lcm_guidance"])])
     with torch.no_grad():
@@ -285,39 +288,21 @@ def main(argv=None):
         elif name == "lcm1":
             (out,) = export_graph(args.out, name, Lcm1(m, frames, False), (emb, z), ["text_emb", "z"], ["features"],
                                   manifest)
-            with torch.no_grad():  # the graph module against pipeline.Model.generate on the same z_T
-                check("lcm1 vs pipeline.Model.generate", out[0], generate_from(m, emb[0], z, frames, None))
+            with torch.no_grad():  # the graph module against pipeline.Model.generate (same seed: same z_T)
+                check("lcm1 vs pipeline.Model.generate", out[0], m.generate(emb[0], frames, args.seed, "lcm", steps=1))
         elif name == "lcm1+control":
             (out,) = export_graph(args.out, name, Lcm1(m, frames, True), (emb, z, ref), ["text_emb", "z", "ref_features"],
                                   ["features"], manifest)
             with torch.no_grad():
                 from .phase import manifold as manifold_ref
                 ph = manifold_ref(m.extract_phase(ref[0]), phase_mod.with_offset)
-                check("lcm1+control vs pipeline.Model.generate", out[0], generate_from(m, emb[0], z, frames, ph))
+                check("lcm1+control vs pipeline.Model.generate", out[0],
+                      m.generate(emb[0], frames, args.seed, "lcm", steps=1, phase=ph))
         else:
             raise SystemExit("export_onnx: unknown graph %r" % name)
     with open(os.path.join(args.out, "manifest.json"), "w") as f:
         json.dump(manifest, f, indent=1)
     print("wrote %s" % os.path.join(args.out, "manifest.json"))
-
-
-def generate_from(m, emb, z, frames, phase):
-    """pipeline.Model.generate (LCM, 1 step) with z_T given instead of drawn from the seed."""
-    from . import pipeline as pl
-
-    class FixedRng:
-        def __init__(self, seed):
-            pass
-
-        def normal(self, k):
-            return z.reshape(-1).numpy().astype(np.float32)[:k]
-
-    saved = pl.Rng
-    pl.Rng = FixedRng
-    try:
-        return m.generate(emb, frames, 0, "lcm", steps=1, phase=phase)
-    finally:
-        pl.Rng = saved
 
 
 if __name__ == "__main__":
