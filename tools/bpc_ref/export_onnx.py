@@ -222,9 +222,15 @@ def export_graph(out_dir, name, module, inputs, input_names, output_names, manif
     return outs
 
 
+CHECK_TOL = 1e-4  # relative to 1 + max |x|: float32 graphs against the module they replace
+
+
 def check(what, got, want):
-    d = float((got - want).abs().max())
-    print("  check %-44s max |diff| %.3g (max |x| %.3g)" % (what, d, float(want.abs().max())))
+    """Prints the largest difference of a replacement / graph against the module; fails beyond CHECK_TOL."""
+    d, scale = float((got - want).abs().max()), float(want.abs().max())
+    print("  check %-44s max |diff| %.3g (max |x| %.3g)" % (what, d, scale))
+    if not d <= CHECK_TOL * (1.0 + scale):
+        raise SystemExit("export_onnx: %s differs by %.3g (tolerance %.3g)" % (what, d, CHECK_TOL * (1.0 + scale)))
     return d
 
 
