@@ -55,6 +55,7 @@
 #include "bpc/core/weights.hpp"
 #include "bpc/model/all.hpp"
 #include "bpc/pipeline.hpp"
+#include "peak_fma.hpp"
 
 namespace bpc::detail {
 // The loader's checksum (src/pipeline.cpp), reused to write model.json for --paper random.
@@ -227,62 +228,11 @@ double sgemm_rate(int threads, double seconds, double* eigen_mt) {
   return best;
 }
 
-// ---- peak FMA rate (the machine's ceiling for float32 multiply-adds) ----------------------------------------
-// kChains independent accumulator chains kept in registers (a[i] = a[i] * b + c): enough to cover the FMA
-// latency on every FMA port, so the loop issues one FMA per port per cycle; no memory traffic. AVX-512 under
-// __AVX512F__ (16 floats per FMA), else AVX2 + FMA (8), else scalar (the compiler's choice). 2 FLOP per lane.
-constexpr int kChains = 16;
-#if defined(__AVX512F__)
-constexpr int kLanes = 16;
-const char* const kFmaIsa = "AVX-512";
-#elif defined(__AVX2__) && defined(__FMA__)
-constexpr int kLanes = 8;
-const char* const kFmaIsa = "AVX2 FMA";
-#else
-constexpr int kLanes = 1;
-const char* const kFmaIsa = "scalar";
-#endif
-
-// `iters` rounds of kChains FMAs; returns a value depending on every chain (so nothing is optimised away).
-float fma_chains(long iters) {
-#if defined(__AVX512F__)
-  __m512 a[kChains];
-  __m512 b = _mm512_set1_ps(0.999999f), c = _mm512_set1_ps(1e-7f);
-  for (int i = 0; i < kChains; ++i) a[i] = _mm512_set1_ps(1.0f + 1e-3f * static_cast<float>(i));
-  asm volatile("" : "+v"(b), "+v"(c));  // b, c opaque: the chains cannot be folded at compile time
-  for (long it = 0; it < iters; ++it)
-#pragma GCC unroll 16
-    for (int i = 0; i < kChains; ++i) a[i] = _mm512_fmadd_ps(a[i], b, c);
-  for (int i = 1; i < kChains; ++i) a[0] = _mm512_add_ps(a[0], a[i]);
-  alignas(64) float v[16];  // stored and summed: GCC 12's _mm512_reduce_add_ps warns (-Wuninitialized)
-  _mm512_store_ps(v, a[0]);
-  float sum = 0;
-  for (float x : v) sum += x;
-  return sum;
-#elif defined(__AVX2__) && defined(__FMA__)
-  __m256 a[kChains];
-  __m256 b = _mm256_set1_ps(0.999999f), c = _mm256_set1_ps(1e-7f);
-  for (int i = 0; i < kChains; ++i) a[i] = _mm256_set1_ps(1.0f + 1e-3f * static_cast<float>(i));
-  asm volatile("" : "+x"(b), "+x"(c));  // b, c opaque: the chains cannot be folded at compile time
-  for (long it = 0; it < iters; ++it)
-#pragma GCC unroll 16
-    for (int i = 0; i < kChains; ++i) a[i] = _mm256_fmadd_ps(a[i], b, c);
-  for (int i = 1; i < kChains; ++i) a[0] = _mm256_add_ps(a[0], a[i]);
-  alignas(32) float v[8];
-  _mm256_store_ps(v, a[0]);
-  return v[0] + v[1] + v[2] + v[3] + v[4] + v[5] + v[6] + v[7];
-#else
-  float a[kChains];
-  for (int i = 0; i < kChains; ++i) a[i] = 1.0f + 1e-3f * static_cast<float>(i);
-  float b = 0.999999f, c = 1e-7f;
-  asm volatile("" : "+x"(b), "+x"(c));
-  for (long it = 0; it < iters; ++it)
-    for (int i = 0; i < kChains; ++i) a[i] = a[i] * b + c;
-  float s = 0;
-  for (float x : a) s += x;
-  return s;
-#endif
-}
+// ---- peak FMA rate (the machine's ceiling for float32 multiply-adds; benchmarks/peak_fma.hpp) --------------
+using bpc_bench::fma_chains;
+using bpc_bench::kChains;
+using bpc_bench::kFmaIsa;
+using bpc_bench::kLanes;
 
 // Aggregate GFLOP/s of `threads` threads each running fma_chains for about `seconds` (after a warm-up that
 // lets the clock and the AVX-512 licence settle).

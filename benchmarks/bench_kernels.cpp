@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "bpc/nn/nn.hpp"
+#include "peak_fma.hpp"
 
 using namespace bpc;
 using namespace bpc::nn;
@@ -83,36 +84,16 @@ void BM_AttentionCoreHead(benchmark::State& state) {
 }
 BENCHMARK(BM_AttentionCoreHead)->Arg(0)->Arg(1);
 
-// The machine's peak FMA rate on one thread: independent FMA chains on registers (enough of them to cover the
-// FMA latency times the FMA ports), no memory traffic. The GEMM figures above are reported as % of this.
+// The machine's peak FMA rate on one thread (benchmarks/peak_fma.hpp, the same loop bench_aits measures):
+// independent FMA chains on registers, no memory traffic. The GEMM figures above are reported as % of this.
 void BM_PeakFma(benchmark::State& state) {
-#if defined(__AVX512F__)
-  using V = __m512;
-  constexpr int kLanes = 16;
-  auto fma = [](V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); };
-  auto splat = [](float f) { return _mm512_set1_ps(f); };
-#elif defined(__AVX2__) && defined(__FMA__)
-  using V = __m256;
-  constexpr int kLanes = 8;
-  auto fma = [](V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); };
-  auto splat = [](float f) { return _mm256_set1_ps(f); };
-#endif
-#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
-  constexpr int kChains = 16;
-  constexpr std::int64_t kSteps = 1 << 16;
-  V acc[kChains];
-  for (int i = 0; i < kChains; ++i) acc[i] = splat(0.001f * i);
-  const V mul = splat(0.999f), add = splat(0.0001f);
-  for (auto _ : state) {
-    for (std::int64_t s = 0; s < kSteps; ++s) {
-      for (int i = 0; i < kChains; ++i) acc[i] = fma(acc[i], mul, add);
-    }
+  if (bpc_bench::kLanes == 1) {
+    state.SkipWithError("no AVX-512 / AVX2+FMA");
+    return;
   }
-  for (int i = 0; i < kChains; ++i) benchmark::DoNotOptimize(acc[i]);
-  set_flops(state, 2.0 * kLanes * kChains * kSteps);
-#else
-  state.SkipWithError("no AVX-512 / AVX2+FMA");
-#endif
+  constexpr long kSteps = 1L << 16;
+  for (auto _ : state) benchmark::DoNotOptimize(bpc_bench::fma_chains(kSteps));
+  set_flops(state, 2.0 * bpc_bench::kLanes * bpc_bench::kChains * kSteps);
 }
 BENCHMARK(BM_PeakFma);
 

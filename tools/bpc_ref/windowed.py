@@ -17,7 +17,7 @@ import torch
 from .rng import Rng
 
 DEFAULT_OVERLAP_TOKENS = 4  # C++ kDefaultOverlapTokens
-_MASK = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15  # SplitMix64's increment (rng.py)
 
 
 @dataclass
@@ -30,13 +30,11 @@ class Window:
 
 
 def window_seed(seed: int, k: int) -> int:
-    """The seed of window k: the generation's seed for window 0, then one SplitMix64 step of seed + k * golden."""
+    """The seed of window k: the generation's seed for window 0, then the SplitMix64 output for the state
+    seed + k * golden (Rng's next_u64 adds the golden step itself, hence the k - 1)."""
     if k == 0:
         return seed
-    z = (seed + 0x9E3779B97F4A7C15 * k) & _MASK
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
-    return z ^ (z >> 31)
+    return Rng(seed + _GOLDEN * (k - 1)).next_u64()
 
 
 def _round_to(x: int, q: int) -> int:
