@@ -16,7 +16,7 @@ data=${BPC_DATA:-/tmp/bn}
 include=()
 if [ -d "$data" ]; then
   OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.realism --bpc build/bpc --model data/model \
-    --src "$data" --out docs/realism.md
+    --src "$data" --seeds 6 --out docs/realism.md
   include+=(docs/realism.md)
   # issue 14: the same measures on 2,000-frame motions, piece by piece (its own page, linked from long_motion.md)
   OMP_NUM_THREADS=1 PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.realism --bpc build/bpc --model data/model \

@@ -6,6 +6,11 @@ Writes runs/<name>/<stage>.pt as a finished checkpoint of the shipped weights fo
 component config in model.json equals the one the training config would build (a stage whose inputs did
 not change need not be retrained, e.g. the text encoder and the phase extractor when only the VAE changed).
 A stage that already has a checkpoint is left alone; a config that differs is refused, naming the keys.
+
+Stages: text, pae, vae (with its latent statistics), denoiser, flow, lcm (the exported EMA student, as student
+and EMA). A seeded checkpoint has no optimiser state and step 0: running the stage again with a larger
+`--steps` fine-tunes it from the committed weights (fresh optimiser, warm-up and schedule), which is how a
+machine without the run folder continues a model that was committed half-way (e.g. data/model_next).
 """
 import argparse
 import json
@@ -21,12 +26,20 @@ from . import train as T
 STAGES = {
     "text": ("text_encoder", "text", None),
     "pae": ("phase_extractor", "extractor", lambda cfg: T.phase_cfg(cfg)),
+    "vae": ("vae", "vae", lambda cfg: cfg["vae"]),
+    "denoiser": ("denoiser_ddpm", "denoiser", lambda cfg: T.denoiser_cfg(cfg)),
+    "flow": ("denoiser_flow", "flow", lambda cfg: T.denoiser_cfg(cfg)),
+    "lcm": ("denoiser_lcm", "ema", lambda cfg: T.denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"])),
 }
+# tensors of an exported .npz that are checkpoint extras, not module parameters
+EXTRAS = {"vae": ("latent_mean", "latent_std")}
 
 
 def seed(args):
-    cfg = json.load(open(args.config))
-    meta = json.load(open(os.path.join(args.model, "model.json")))
+    with open(args.config) as f:
+        cfg = json.load(f)
+    with open(os.path.join(args.model, "model.json")) as f:
+        meta = json.load(f)
     os.makedirs(args.run, exist_ok=True)
     for stage in args.stages:
         if stage not in STAGES:
@@ -36,6 +49,8 @@ def seed(args):
         if os.path.exists(path):
             print("seed_run: %s exists, left alone" % path)
             continue
+        if comp not in meta["components"]:
+            sys.exit("seed_run: %s has no component %s" % (args.model, comp))
         shipped = meta["components"][comp]
         if stage == "text":
             want = T.text_cfg(cfg, T.Vocabulary(meta["vocabulary"][2:]))
@@ -46,9 +61,14 @@ def seed(args):
             diff = sorted(k for k in set(want) | set(shipped["config"]) if want.get(k) != shipped["config"].get(k))
             sys.exit("seed_run: %s's config differs from the shipped one in %s: retrain it" % (stage, diff))
         arrays = np.load(os.path.join(args.model, shipped["file"]))
-        state = {k: torch.from_numpy(arrays[k]) for k in arrays.files}
+        extras = EXTRAS.get(stage, ())
+        state = {k: torch.from_numpy(arrays[k]) for k in arrays.files if k not in extras}
         ck = {"modules": {key: state}, "opt": None, "step": 0, "wall": 0.0, "final": True,
               "seeded_from": os.path.join(args.model, shipped["file"]), "sha256": shipped["sha256"]}
+        for k in extras:
+            ck[k] = torch.from_numpy(arrays[k])
+        if stage == "lcm":
+            ck["modules"]["student"] = state
         if stage == "text":
             ck["vocab"] = meta["vocabulary"]
         torch.save(ck, path)

@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, latent_tokens
+from .nn import timestep_sinusoid
 from .phase import PhaseExtractor, PARTS, manifold
 from .schedule import DDPMSchedule, lcm_boundary
 from .skeleton import load_skeleton
@@ -113,7 +114,8 @@ class Stage:
             ck = torch.load(self.path)
             for k, m in modules.items():
                 m.load_state_dict(ck["modules"][k])
-            opt.load_state_dict(ck["opt"])
+            if ck.get("opt") is not None:  # a seeded checkpoint (seed_run) has none: fresh optimiser
+                opt.load_state_dict(ck["opt"])
             self.step, self.wall = ck["step"], ck["wall"]
             print("[%s] resumed at step %d (%.1f min so far)" % (name, self.step, self.wall / 60), flush=True)
         self.t0 = time.time()
@@ -431,6 +433,24 @@ def denoiser_cfg(cfg, guidance_dim=0):
                 text_dim=cfg["text_encoder"]["text_dim"], guidance_dim=guidance_dim)
 
 
+def init_positions_(den, tc):
+    """`positions` "sinusoid" in a backbone stage's config: the denoiser's position table (latent tokens, then the
+    time and text tokens) starts as the sinusoid table of the positions 0..n_latent+1 instead of N(0, 0.02^2).
+    With the small random table the trained backbones were nearly blind to token order (shuffling the latent
+    tokens of a noised walk changed the flow backbone's per-token prediction by 3-13 % of its size), so they
+    generated a set of tokens rather than a sequence: sampled walk latents had a flat temporal spectrum where
+    real ones peak at the gait's 0.38 cycles/token. The table stays trainable and is exported like any other."""
+    kind = tc.get("positions", "random")
+    if kind == "random":
+        return
+    if kind != "sinusoid":
+        raise ValueError("train config: positions must be 'random' or 'sinusoid', got %r" % kind)
+    n, d = den.query_pos.shape
+    with torch.no_grad():
+        den.query_pos.copy_(timestep_sinusoid(torch.arange(n, dtype=torch.float32), d, max_period=float(tc.get(
+            "positions_max_period", 10000.0))))
+
+
 def drop_text(emb, p, gen=None):
     keep = (torch.rand(emb.shape[0], generator=gen) >= p).to(emb.dtype)[:, None]
     return emb * keep  # the unconditional embedding is the zero vector
@@ -482,6 +502,7 @@ def stage_denoiser(args, cfg):
     text, vocab, _ = frozen_text(args, cfg)
     embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
     den = Denoiser(denoiser_cfg(cfg))
+    init_positions_(den, tc)
     opt = adamw(den.parameters(), tc["lr"])
     st = Stage(args, "denoiser", {"denoiser": den}, opt, tc["steps"], warmup=300)
     sched = DDPMSchedule()
@@ -611,6 +632,7 @@ def stage_flow(args, cfg):
     text, vocab, _ = frozen_text(args, cfg)
     embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
     flow = Denoiser(denoiser_cfg(cfg))
+    init_positions_(flow, tc)
     opt = adamw(flow.parameters(), tc["lr"])
     st = Stage(args, "flow", {"flow": flow}, opt, tc["steps"], warmup=300)
     rng = random.Random(5 + st.step)

@@ -1,0 +1,126 @@
+"""Does a latent backbone model a sequence or a set? Two measures on the test split's real walk latents (issue 9).
+
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model [--backbone flow]
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --run RUN --config CFG
+
+- **order sensitivity**: a real walk latent (normalised, >= 15 tokens) noised to level t; the backbone's clean-latent
+  prediction with the tokens in their order, and with the tokens shuffled (prediction un-shuffled afterwards);
+  reported: mean squared change / mean squared prediction. A network that ignores the tokens' positions scores
+  about 0 (it denoises a set); one that uses its neighbours in time scores high, at large t most.
+- **clean-latent error**: at the same levels, the mean squared error of that prediction against the real latent,
+  over the latents' mean square (predicting the mean scores about 1; above 1 the backbone is worse than that).
+- **gait band**: the fraction of the temporal power (over tokens, Hann window, mean over latent channels) in
+  0.3-0.45 cycles per token (a 0.75-1.1 Hz gait at 8 frames per token and 20 fps) for sampled latents of
+  "a person walks forward" (25 tokens, 8 seeds, the model's sampler defaults) and for the real walk latents.
+
+With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
+rest from --model, so a stage can be checked while it trains. Prints one JSON line.
+"""
+import argparse
+import json
+import os
+
+import numpy as np
+import torch
+
+from . import train as T
+from .models import Denoiser
+from .pipeline import Model
+from .rng import Rng
+
+TEXT = "a person walks forward"
+BAND = (0.3, 0.45)
+
+
+def gait_band_fraction(z):
+    """z [n, latent_dim] -> fraction of its temporal power (bins > 0) in BAND cycles per token."""
+    z = z - z.mean(0)
+    p = np.abs(np.fft.rfft(z * np.hanning(len(z))[:, None], 64, axis=0)) ** 2
+    f = np.fft.rfftfreq(64)
+    return float(p[(f > BAND[0]) & (f < BAND[1])].sum() / p[1:].sum())
+
+
+def real_walk_latents(m, cache, split, min_tokens=15):
+    data = T.MotionData(cache, split)
+    out = []
+    for i, c in enumerate(data.clips):
+        if c["content"] != "walk" or c.get("mirrored"):
+            continue
+        mu, _ = m.vae.encode(data.feats[i][None].to(m.dtype))
+        n = mu.shape[1]
+        if n >= min_tokens:
+            out.append((mu[0] - m.latent_mean[:n]) / m.latent_std[:n])
+    return out
+
+
+def clean_prediction(m, kind, z, t, emb):
+    """Clean-latent prediction of backbone `kind` from z [1, n, ld] noised at t in (0, 1) (flow t; DDPM step 1000 t)."""
+    den = m.denoisers[kind]
+    if kind == "flow":
+        return z - t * den(z, torch.tensor([1000.0 * t]), emb)
+    step = int(round(999 * t))
+    ab = m.schedule.abar(step).item()
+    return (z - (1 - ab) ** 0.5 * den(z, torch.tensor([float(step)]), emb)) / ab ** 0.5
+
+
+def noised(m, kind, z, t, eps):
+    if kind == "flow":
+        return (1 - t) * z + t * eps
+    ab = m.schedule.abar(int(round(999 * t))).item()
+    return ab ** 0.5 * z + (1 - ab) ** 0.5 * eps
+
+
+@torch.no_grad()
+def check(m, kind, cache="cache/motion", split="test", levels=(0.3, 0.6, 0.85, 0.95), seeds=8, max_clips=20):
+    emb = m.embed(TEXT)[None].to(m.dtype)
+    real = real_walk_latents(m, cache, split)
+    g = torch.Generator().manual_seed(0)
+    order, error = {}, {}
+    for t in levels:
+        change, size, err, var = [], [], [], []
+        for z in real[:max_clips]:
+            zt = noised(m, kind, z, t, torch.randn(z.shape, generator=g).to(m.dtype))
+            x0 = clean_prediction(m, kind, zt[None], t, emb)[0]
+            perm = torch.randperm(len(z), generator=g)
+            x0s = clean_prediction(m, kind, zt[perm][None], t, emb)[0][torch.argsort(perm)]
+            change.append(((x0s - x0) ** 2).mean().item())
+            size.append((x0 ** 2).mean().item())
+            err.append(((x0 - z) ** 2).mean().item())
+            var.append((z ** 2).mean().item())
+        order["%.2f" % t] = round(float(np.mean(change) / np.mean(size)), 3)
+        error["%.2f" % t] = round(float(np.mean(err) / np.mean(var)), 3)
+    sampler = {"ddpm": "ddim"}.get(kind, kind)
+    sampled = [gait_band_fraction(m.sample_latent(emb[0], 25, Rng(s), sampler)[0].numpy()) for s in range(1, seeds + 1)]
+    return {"backbone": kind, "real_walk_clips": len(real), "order_sensitivity": order, "clean_error": error,
+            "gait_band_sampled": round(float(np.mean(sampled)), 3),
+            "gait_band_real": round(float(np.mean([gait_band_fraction(z.numpy()) for z in real])), 3)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default="data/model")
+    ap.add_argument("--backbone", default="flow", choices=["flow", "ddpm"])
+    ap.add_argument("--run", default=None, help="take the backbone from this run's checkpoint")
+    ap.add_argument("--config", default="tools/bpc_ref/configs/shipped.json", help="training config of --run")
+    ap.add_argument("--cache", default="cache/motion")
+    ap.add_argument("--split", default="test")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    m = Model(args.model)
+    out = {"model": args.model}
+    if args.run:
+        with open(args.config) as f:
+            cfg = json.load(f)
+        stage = {"ddpm": "denoiser", "flow": "flow"}[args.backbone]
+        ck = torch.load(os.path.join(args.run, stage + ".pt"))
+        den = Denoiser(T.denoiser_cfg(cfg))
+        den.load_state_dict(ck["modules"][stage])
+        den.eval()
+        m.denoisers[args.backbone] = den
+        out.update(run=args.run, step=ck["step"])
+    out.update(check(m, args.backbone, args.cache, args.split))
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
