@@ -10,7 +10,7 @@ A stage that already has a checkpoint is left alone; a config that differs is re
 Stages: text, pae, vae (with its latent statistics), denoiser, flow, lcm (the exported EMA student, as student
 and EMA). A seeded checkpoint has no optimiser state and step 0: running the stage again with a larger
 `--steps` fine-tunes it from the committed weights (fresh optimiser, warm-up and schedule), which is how a
-machine without the run folder continues a model that was committed half-way (e.g. data/model_next).
+machine without the run folder continues from the committed model.
 """
 import argparse
 import json

@@ -437,7 +437,8 @@ def init_positions_(den, tc):
     """`positions` "sinusoid" in a backbone stage's config: the denoiser's position table (latent tokens, then the
     time and text tokens) starts as the sinusoid table of the positions 0..n_latent+1 instead of N(0, 0.02^2).
     With the small random table the trained backbones were nearly blind to token order (shuffling the latent
-    tokens of a noised walk changed the flow backbone's per-token prediction by 3-13 % of its size), so they
+    tokens of a noised walk changed the flow backbone's clean-latent prediction by 0.10 of its squared size at
+    t = 0.6; bpc_ref.backbone_check), so they
     generated a set of tokens rather than a sequence: sampled walk latents had a flat temporal spectrum where
     real ones peak at the gait's 0.38 cycles/token. The table stays trainable and is exported like any other."""
     kind = tc.get("positions", "random")
