@@ -66,8 +66,7 @@ def clean_prediction(m, kind, z, t, emb):
 def noised(m, kind, z, t, eps):
     if kind == "flow":
         return (1 - t) * z + t * eps
-    ab = m.schedule.abar(int(round(999 * t))).item()
-    return ab ** 0.5 * z + (1 - ab) ** 0.5 * eps
+    return m.schedule.add_noise(z, eps, int(round(999 * t)))
 
 
 @torch.no_grad()
