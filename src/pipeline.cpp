@@ -224,6 +224,7 @@ struct ContextImpl {
   SamplerScratch ss;
   std::vector<Mat> res;
   Mat emb, zero, z, zin, control;
+  Mat emb_pair, pred_pair;  // classifier-free guidance in one pass: [embedding; zeros], the two predictions
   Motion last;
   Motion next;  // a generation goes here first; it becomes `last` only when it succeeded
   bool has_last = false;
@@ -721,12 +722,13 @@ std::vector<WindowPlan> plan_windows_checked(const Model& model, const GenerateP
             " is outside [0, ", W / 2, "] (0 = the default)");
   BPC_CHECK(p.transition_frames >= 0 && p.transition_frames <= kMaxLongFrames, "transition_frames ",
             p.transition_frames, " is outside [0, ", W / 2, "] (0 = the default)");
-  // Defaults: kDefaultOverlapTokens tokens, at most half a window (a model with short windows).
-  const int half_tokens = W / G / 2;
-  const int O = p.overlap_frames == 0 ? std::min(kDefaultOverlapTokens, half_tokens) * G
+  // Defaults: kDefaultOverlapFrames as whole tokens, at most half a window (a model with short windows).
+  const int half_tokens = W / G / 2, default_tokens = std::max(1, kDefaultOverlapFrames / G);
+  const int O = p.overlap_frames == 0 ? std::min(default_tokens, half_tokens) * G
                                       : std::max(G, round_to(p.overlap_frames, G));
-  const int TR = p.transition_frames == 0 ? std::max(2, std::min(kDefaultOverlapTokens, half_tokens / 2 * 2)) * G
-                                          : std::max(2 * G, round_to(p.transition_frames, 2 * G));
+  const int TR = p.transition_frames == 0
+                     ? std::max(2, std::min(default_tokens / 2 * 2, half_tokens / 2 * 2)) * G
+                     : std::max(2 * G, round_to(p.transition_frames, 2 * G));
   BPC_CHECK(O <= W / 2, "overlap_frames ", p.overlap_frames, " is more than half a window (", W / 2, " frames; ",
             G, " frames per latent token)");
   BPC_CHECK(TR <= W / 2, "transition_frames ", p.transition_frames, " is more than half a window (", W / 2, " frames)");
@@ -962,30 +964,52 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
       throw Cancelled("generation cancelled by the progress callback at step " + std::to_string(done) + " of " +
                       std::to_string(total));
   };
-  auto predict = [&](const Mat& z, double t, bool conditional, Mat& out) {
-    if (conditional) report(step++);
-    const Mat& e = conditional ? emb : c.zero;
-    const double tv = flow ? m.flow_scale * t : t;
-    const Mat* zin = &z;
-    if (inp && inp->n > 0) {
-      double a, b;
-      if (flow) {
-        a = 1.0 - t, b = t;
-      } else {
-        const double ab = m.schedule.abar(static_cast<int>(std::lround(t)));
-        a = std::sqrt(ab), b = std::sqrt(1.0 - ab);
-      }
-      c.zin = z;
-      c.zin.topRows(inp->n) = static_cast<float>(a) * inp->known + static_cast<float>(b) * inp->eps;
-      zin = &c.zin;
+  // The latent the networks see: z, with the inpainted tokens replaced by the known ones at t's noise level.
+  auto network_input = [&](const Mat& z, double t) -> const Mat& {
+    if (!inp || inp->n == 0) return z;
+    double a, b;
+    if (flow) {
+      a = 1.0 - t, b = t;
+    } else {
+      const double ab = m.schedule.abar(static_cast<int>(std::lround(t)));
+      a = std::sqrt(ab), b = std::sqrt(1.0 - ab);
     }
+    c.zin = z;
+    c.zin.topRows(inp->n) = static_cast<float>(a) * inp->known + static_cast<float>(b) * inp->eps;
+    return c.zin;
+  };
+  // Backbone (+ ControlNet) on z with the text embedding rows `e`: one sequence per row (Denoiser::forward).
+  auto networks = [&](const Mat& zin, double t, const Mat& e, Mat& out) {
+    const double tv = flow ? m.flow_scale * t : t;
     const std::vector<Mat>* res = nullptr;
     if (cn) {
-      cn->residuals(*zin, tv, e, c.control, w, strength, c.res, c.cn);
+      cn->residuals(zin, tv, e, c.control, w, strength, c.res, c.cn);
       res = &c.res;
     }
-    den.forward(*zin, tv, e, w, res, out, c.den);
+    den.forward(zin, tv, e, w, res, out, c.den);
   };
+  auto predict_one = [&](const Mat& z, double t, bool conditional, Mat& out) {
+    if (conditional) report(step++);
+    networks(network_input(z, t), t, conditional ? emb : c.zero, out);
+  };
+  // DDIM / flow with guidance: the conditional and the unconditional branch as one batch of two sequences
+  // (same numbers as two calls; half the weight traffic of the small token stacks).
+  auto predict_pair = [&](const Mat& z, double t, CfgPair, Mat& out_c, Mat& out_u) {
+    report(step++);
+    c.emb_pair.resize(2, emb.cols());
+    c.emb_pair.row(0) = emb;
+    c.emb_pair.row(1) = c.zero;
+    networks(network_input(z, t), t, c.emb_pair, c.pred_pair);
+    const Eigen::Index n = z.rows();
+    out_c = c.pred_pair.topRows(n);
+    out_u = c.pred_pair.bottomRows(n);
+  };
+  struct Predict {
+    decltype(predict_one)& one;
+    decltype(predict_pair)& pair;
+    void operator()(const Mat& z, double t, bool conditional, Mat& out) { one(z, t, conditional, out); }
+    void operator()(const Mat& z, double t, CfgPair tag, Mat& out_c, Mat& out_u) { pair(z, t, tag, out_c, out_u); }
+  } predict{predict_one, predict_pair};
   switch (p.sampler) {
     case SamplerKind::LCM:
       lcm_sample(predict, c.z, m.schedule, m.lcm_ts.at(steps), rng, &c.ss);

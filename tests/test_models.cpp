@@ -492,6 +492,71 @@ TEST(GoldenModels, PhaseControlNetFramesPerToken) {
   }
 }
 
+// The classifier-free-guidance pair as one pass (Denoiser::forward with a batch of texts, the ControlNet's
+// residuals for it): each sequence equals its own single-text call, with and without control, at full and
+// fewer latent tokens, on 1 and 2 threads; no allocation once warm; a text batch with no rows is refused.
+TEST(Models, DenoiserBatchOfTexts) {
+  Golden g("model_controlnet_fpt");
+  const PhaseControlNet cn(config_of(g), g.weights());
+  const Denoiser den(config_of(g).sub("denoiser"), WeightMap(g.z.with_prefix("b.")));
+  PhaseControlNet::Workspace ws;
+  Denoiser::Workspace dws;
+  const Mat text = g.in("text");
+  Mat pair(2, text.cols());
+  pair.row(0) = text;
+  pair.row(1).setZero();
+  const Mat zero_text = pair.bottomRows(1);
+  const double t = scalar(g, "t"), gw = scalar(g, "w"), strength = scalar(g, "strength");
+  const int saved = omp_get_max_threads();
+  for (const int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    for (const Eigen::Index n : {Eigen::Index(3), Eigen::Index(1)}) {
+      const Mat z = g.in("z").topRows(n);
+      Mat control;
+      cn.control_embedding(g.in("phase").topRows(4 * n - 1), control, ws);
+      ASSERT_EQ(control.rows(), n);
+      for (const bool controlled : {false, true}) {
+        std::vector<Mat> res_c, res_u, res_pair;
+        if (controlled) {
+          cn.residuals(z, t, text, control, gw, strength, res_c, ws);
+          cn.residuals(z, t, zero_text, control, gw, strength, res_u, ws);
+          cn.residuals(z, t, pair, control, gw, strength, res_pair, ws);
+          for (size_t l = 0; l < res_pair.size(); ++l) {
+            ASSERT_EQ(res_pair[l].rows(), 2 * (n + 2));
+            EXPECT_LE((res_pair[l].topRows(n + 2) - res_c[l]).cwiseAbs().maxCoeff(), 1e-6f) << "block " << l;
+            EXPECT_LE((res_pair[l].bottomRows(n + 2) - res_u[l]).cwiseAbs().maxCoeff(), 1e-6f) << "block " << l;
+          }
+        }
+        Mat eps_c, eps_u, eps_pair;
+        den.forward(z, t, text, gw, controlled ? &res_c : nullptr, eps_c, dws);
+        den.forward(z, t, zero_text, gw, controlled ? &res_u : nullptr, eps_u, dws);
+        den.forward(z, t, pair, gw, controlled ? &res_pair : nullptr, eps_pair, dws);
+        ASSERT_EQ(eps_pair.rows(), 2 * n);
+        const float dc = (eps_pair.topRows(n) - eps_c).cwiseAbs().maxCoeff();
+        const float du = (eps_pair.bottomRows(n) - eps_u).cwiseAbs().maxCoeff();
+        std::printf("[ pair   ] threads %d, %ld tokens, control %d: max |pair - single| %.3g / %.3g\n", threads,
+                    static_cast<long>(n), controlled ? 1 : 0, dc, du);
+        EXPECT_LE(dc, 1e-6f);
+        EXPECT_LE(du, 1e-6f);
+        EXPECT_GT((eps_c - eps_u).cwiseAbs().maxCoeff(), 1e-3f);  // the two branches differ: rows not swapped/shared
+      }
+    }
+  }
+  omp_set_num_threads(saved);
+  const Mat z = g.in("z");
+  Mat eps;
+  EXPECT_THROW(den.forward(z, t, Mat(0, text.cols()), gw, nullptr, eps, dws), Error);
+  std::vector<Mat> res;
+  Mat control;
+  cn.control_embedding(g.in("phase"), control, ws);
+  cn.residuals(z, t, text, control, gw, strength, res, ws);
+  EXPECT_THROW(den.forward(z, t, pair, gw, &res, eps, dws), Error);  // residuals of one sequence for two
+  if (kCountMallocs) {
+    den.forward(z, t, pair, gw, nullptr, eps, dws);
+    EXPECT_EQ(count_mallocs([&] { den.forward(z, t, pair, gw, nullptr, eps, dws); }), 0);
+  }
+}
+
 // torch.adaptive_avg_pool1d bins, including T < n (repeated rows) and T not a multiple of n (exact sums).
 TEST(Models, AdaptivePoolBins) {
   Mat x(5, 1);

@@ -203,10 +203,10 @@ typedef struct bpc_generate_params {
    * start with a transition of transition_frames frames centred on it. NULL = none (n_timeline 0). */
   const bpc_timeline_segment* timeline;
   int n_timeline;
-  int overlap_frames;    /* windowed generation: frames shared by consecutive windows (0 = default, 4 latent
-                            tokens; rounded to whole tokens, at most half a window); each window's shared tokens
+  int overlap_frames;    /* windowed generation: frames shared by consecutive windows (0 = default, 32 frames
+                            as whole latent tokens; rounded to whole tokens, at most half a window); each window's shared tokens
                             are inpainted from the previous one and the features cross-faded over them */
-  int transition_frames; /* a timeline's transition length (0 = default, 4 tokens; an even number of tokens) */
+  int transition_frames; /* a timeline's transition length (0 = default, 32 frames; an even number of tokens) */
   /* A motion to continue (NULL = none): unnormalised features [prefix_frames, n_features] (e.g. from
    * bpc_load_bvh_features), at least frames_per_token frames and fewer than n_frames, which counts them. The
    * result starts with this motion (its last overlap frames cross-faded into the continuation) and goes on

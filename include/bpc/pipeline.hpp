@@ -77,10 +77,10 @@ struct ComponentInfo {
 
 /// The most frames one generation may have (windowed beyond the model's max_frames: GenerateParams).
 constexpr int kMaxLongFrames = 20000;
-/// Default overlap of consecutive windows of a long motion, and default length of a timeline's transitions,
-/// in latent tokens (x frames_per_token frames: 32 frames = 1.6 s for the shipped model); at most half a
-/// window (a transition: at least 2 tokens).
-constexpr int kDefaultOverlapTokens = 4;
+/// Default overlap of consecutive windows of a long motion, and default length of a timeline's transitions:
+/// 32 frames (1.6 s at 20 fps) as whole latent tokens, kDefaultOverlapFrames / frames_per_token of them (4
+/// tokens of 8 frames, 8 of 4); at most half a window; a transition: an even number, at least 2 tokens.
+constexpr int kDefaultOverlapFrames = 32;
 
 /// One entry of a text timeline: from start_frame on (until the next entry's start), the motion follows `text`
 /// (or `embedding` [1, text_dim] when not empty).
@@ -126,11 +126,11 @@ struct GenerateParams {
   /// (frames_per_token frames). Generated window by window (as a long motion), the text switched per window.
   std::vector<TimelineSegment> timeline;
   /// Windowed generation (n_frames > max_frames, or a timeline): frames shared by consecutive windows of one
-  /// text (0 = kDefaultOverlapTokens tokens; rounded to whole tokens, 1 token .. half a window). The shared
+  /// text (0 = kDefaultOverlapFrames; rounded to whole tokens, 1 token .. half a window). The shared
   /// tokens of each window are inpainted with the previous window's latent (noised to each step's level) and
   /// the decoded features cross-faded over them.
   int overlap_frames = 0;
-  /// Length of a timeline's transitions (0 = kDefaultOverlapTokens tokens; rounded to an even number of
+  /// Length of a timeline's transitions (0 = kDefaultOverlapFrames; rounded to an even number of
   /// tokens, at least 2): centred on each segment start; its first half is inpainted from the previous text's
   /// latent, over all of it the features fade from the previous text's motion to the next one's.
   int transition_frames = 0;

@@ -18,6 +18,7 @@ import torch  # noqa: E402
 torch.set_num_threads(1)
 
 from bpc_ref import control_metrics as C  # noqa: E402
+from bpc_ref import evaluate_vae as V  # noqa: E402
 from bpc_ref import evaluator as E  # noqa: E402
 from bpc_ref import metrics as M  # noqa: E402
 from bpc_ref.features import motion_to_features  # noqa: E402
@@ -281,3 +282,20 @@ class TestCheckMotion(unittest.TestCase):
         s = K.summarise(p, joints, fps)
         self.assertGreater(s["Hand_L_osc_cm"], 15.0)
         self.assertLess(s["Hand_L_fast_cm"], 0.2 * s["Hand_L_osc_cm"])
+
+
+class WaveFastMotionTests(unittest.TestCase):
+    """evaluate_vae.fast_motion: a 0.7 Hz wave on top of a slow raise keeps its size and frequency, the raise
+    alone scores near 0."""
+
+    def test_wave_over_raise(self):
+        fps, t = 20.0, np.arange(160) / 20.0
+        p = np.zeros((160, 3, 3))
+        p[:, 0] = [0.0, 0.9, 0.0]                                   # root
+        p[:, 2, 1] = 1.2 + 0.3 * np.minimum(t / 4.0, 1.0)           # a raise over 4 s
+        raise_only, _ = V.fast_motion(p, 2, fps)
+        p[:, 2, 0] = 0.1 * np.sin(2 * np.pi * 0.7 * t)              # a 10 cm wave
+        size, hz = V.fast_motion(p, 2, fps)
+        self.assertLess(raise_only, 0.02)
+        self.assertAlmostEqual(size, 0.1 / np.sqrt(2), delta=0.015)
+        self.assertAlmostEqual(hz, 0.7, delta=0.07)

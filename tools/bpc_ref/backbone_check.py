@@ -3,15 +3,16 @@
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model [--backbone flow]
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --run RUN --config CFG
 
-- **order sensitivity**: a real walk latent (normalised, >= 15 tokens) noised to level t; the backbone's clean-latent
+- **order sensitivity**: a real walk latent (normalised, >= 120 frames) noised to level t; the backbone's clean-latent
   prediction with the tokens in their order, and with the tokens shuffled (prediction un-shuffled afterwards);
   reported: mean squared change / mean squared prediction. A network that ignores the tokens' positions scores
   about 0 (it denoises a set); one that uses its neighbours in time scores high, at large t most.
 - **clean-latent error**: at the same levels, the mean squared error of that prediction against the real latent,
   over the latents' mean square (predicting the mean scores about 1; above 1 the backbone is worse than that).
 - **gait band**: the fraction of the temporal power (over tokens, Hann window, mean over latent channels) in
-  0.3-0.45 cycles per token (a 0.75-1.1 Hz gait at 8 frames per token and 20 fps) for sampled latents of
-  "a person walks forward" (25 tokens, 8 seeds, the model's sampler defaults) and for the real walk latents.
+  the band of a 0.75-1.125 Hz gait (0.3-0.45 cycles per token at 8 frames per token and 20 fps, 0.15-0.225 at 4)
+  for sampled latents of "a person walks forward" (196 frames, 8 seeds, the model's sampler defaults) and for
+  the real walk latents.
 
 With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
 rest from --model, so a stage can be checked while it trains. Prints one JSON line.
@@ -29,18 +30,23 @@ from .pipeline import Model
 from .rng import Rng
 
 TEXT = "a person walks forward"
-BAND = (0.3, 0.45)
+GAIT_HZ = (0.75, 1.125)
 
 
-def gait_band_fraction(z):
-    """z [n, latent_dim] -> fraction of its temporal power (bins > 0) in BAND cycles per token."""
+def gait_band(frames_per_token, fps=20.0):
+    """GAIT_HZ in cycles per latent token."""
+    return tuple(f * frames_per_token / fps for f in GAIT_HZ)
+
+
+def gait_band_fraction(z, band=gait_band(8)):
+    """z [n, latent_dim] -> fraction of its temporal power (bins > 0) in `band` cycles per token."""
     z = z - z.mean(0)
     p = np.abs(np.fft.rfft(z * np.hanning(len(z))[:, None], 64, axis=0)) ** 2
     f = np.fft.rfftfreq(64)
-    return float(p[(f > BAND[0]) & (f < BAND[1])].sum() / p[1:].sum())
+    return float(p[(f > band[0]) & (f < band[1])].sum() / p[1:].sum())
 
 
-def real_walk_latents(m, cache, split, min_tokens=15):
+def real_walk_latents(m, cache, split, min_frames=120):
     data = T.MotionData(cache, split)
     out = []
     for i, c in enumerate(data.clips):
@@ -48,7 +54,7 @@ def real_walk_latents(m, cache, split, min_tokens=15):
             continue
         mu, _ = m.vae.encode(data.feats[i][None].to(m.dtype))
         n = mu.shape[1]
-        if n >= min_tokens:
+        if n >= m.vae.tokens_for(min_frames):
             out.append((mu[0] - m.latent_mean[:n]) / m.latent_std[:n])
     return out
 
@@ -89,10 +95,13 @@ def check(m, kind, cache="cache/motion", split="test", levels=(0.3, 0.6, 0.85, 0
         order["%.2f" % t] = round(float(np.mean(change) / np.mean(size)), 3)
         error["%.2f" % t] = round(float(np.mean(err) / np.mean(var)), 3)
     sampler = {"ddpm": "ddim"}.get(kind, kind)
-    sampled = [gait_band_fraction(m.sample_latent(emb[0], 25, Rng(s), sampler)[0].numpy()) for s in range(1, seeds + 1)]
+    band = gait_band(m.vae.fpt)
+    n = m.vae.tokens_for(196)
+    sampled = [gait_band_fraction(m.sample_latent(emb[0], n, Rng(s), sampler)[0].numpy(), band)
+               for s in range(1, seeds + 1)]
     return {"backbone": kind, "real_walk_clips": len(real), "order_sensitivity": order, "clean_error": error,
             "gait_band_sampled": round(float(np.mean(sampled)), 3),
-            "gait_band_real": round(float(np.mean([gait_band_fraction(z.numpy()) for z in real])), 3)}
+            "gait_band_real": round(float(np.mean([gait_band_fraction(z.numpy(), band) for z in real])), 3)}
 
 
 def main(argv=None):

@@ -16,7 +16,7 @@ import torch
 
 from .rng import Rng
 
-DEFAULT_OVERLAP_TOKENS = 4  # C++ kDefaultOverlapTokens
+DEFAULT_OVERLAP_FRAMES = 32  # C++ kDefaultOverlapFrames: as whole latent tokens
 _GOLDEN = 0x9E3779B97F4A7C15  # SplitMix64's increment (rng.py)
 
 
@@ -47,10 +47,10 @@ def plan_windows(n: int, frames_per_token: int, max_frames: int, starts: Optiona
     text); prefix_frames: the length of a prefix to continue (0 = none)."""
     G, P = frames_per_token, prefix_frames
     W = max_frames // G * G
-    half_tokens = W // G // 2
-    O = (min(DEFAULT_OVERLAP_TOKENS, half_tokens) * G if overlap_frames == 0
+    half_tokens, default_tokens = W // G // 2, max(1, DEFAULT_OVERLAP_FRAMES // G)
+    O = (min(default_tokens, half_tokens) * G if overlap_frames == 0
          else max(G, _round_to(overlap_frames, G)))
-    TR = (max(2, min(DEFAULT_OVERLAP_TOKENS, half_tokens // 2 * 2)) * G if transition_frames == 0
+    TR = (max(2, min(default_tokens // 2 * 2, half_tokens // 2 * 2)) * G if transition_frames == 0
           else max(2 * G, _round_to(transition_frames, 2 * G)))
     Pt = P // G * G
     a = [0] if not starts else [_round_to(s, G) for s in starts]

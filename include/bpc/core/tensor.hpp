@@ -1,7 +1,8 @@
 // bpc/core/tensor.hpp - the matrix types every kernel works on, and a small N-d float tensor.
 //
 // Conventions: a sequence is a row-major matrix [T, d] (one row per frame or token). Kernels process one
-// sequence at a time (no batch dimension); a classifier-free-guidance pair is two calls.
+// sequence at a time (no batch dimension); the denoiser stacks a classifier-free-guidance pair row-wise and
+// runs it as one pass (SkipTransformer::forward_'s `segment`, Denoiser::forward with two text rows).
 #pragma once
 
 #include <Eigen/Core>

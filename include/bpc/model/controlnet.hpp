@@ -62,7 +62,8 @@ class PhaseControlNet {
 
   /// The n_layers residuals strength * controlnet_blocks[l](block_l) [n + 2, d] of the trunk run on
   /// z + control (models.PhaseControlNet.forward); z and control [n, latent_dim], 1 <= n <= n_latent.
-  /// `guidance` as for Denoiser::forward.
+  /// `guidance` as for Denoiser::forward. text_emb [B, text_dim] with B > 1 runs B sequences in one pass
+  /// (Denoiser::forward's batch of texts): residuals [B (n + 2), d], ready for that batched forward.
   void residuals(const MatRef& z, double timestep, const MatRef& text_emb, const MatRef& control,
                  std::optional<double> guidance, double strength, std::vector<Mat>& out, Workspace& ws) const {
     const auto& dc = c_.denoiser;

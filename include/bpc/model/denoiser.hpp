@@ -29,8 +29,9 @@ class Denoiser {
  public:
   struct Workspace {
     nn::SkipTransformer::Scratch st;
-    Mat x;                    ///< tokens [n + 2, d]
+    Mat x;                    ///< tokens [B (n + 2), d]
     Mat lat;                  ///< [n, d]
+    Mat heads;                ///< [B n, d] the latent rows of a batch of B > 1 sequences
     Mat temb, gemb, tc, t1, t2;  ///< time-token pipeline [1, *]
     Mat text;                 ///< [1, d]
   };
@@ -56,31 +57,44 @@ class Denoiser {
   /// value `timestep` (DDPM step 0..999, or 1000 t for flow), text_emb [1, text_dim] (zeros = unconditional).
   /// `guidance`: the LCM guidance scale w, required when guidance_dim > 0 (ignored otherwise, as in Python).
   /// `residuals`: nullable; n_layers ControlNet residuals [n + 2, d] added to the block outputs.
+  ///
+  /// Batch of texts: text_emb [B, text_dim] runs B sequences (same z, time and guidance, text row b) in one pass
+  /// (e.g. the classifier-free-guidance pair: conditional and zero embedding): out [B n, latent_dim] holds
+  /// sequence b's prediction in rows [b n, (b + 1) n), residuals are [B (n + 2), d] (sequence b's rows at
+  /// b (n + 2)). Each sequence gives what a call with its text row alone gives (tests/test_cfg_batch.cpp).
   void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
                const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
     BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
     // A few dozen tokens: the large products split their output columns between the threads, the small ones
     // stay on this thread (nn/gemm.hpp).
-    tokens(z, timestep, text_emb, guidance, ws);
-    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st);
-    latent_post_.forward(ws.x.topRows(z.rows()), out);
+    const Eigen::Index n = z.rows(), B = tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, residuals, nullptr, ws.st, B > 1 ? n + 2 : 0);
+    if (B == 1) {
+      latent_post_.forward(ws.x.topRows(n), out);
+      return;
+    }
+    ws.heads.resize(B * n, c_.d_model);
+    for (Eigen::Index b = 0; b < B; ++b) ws.heads.middleRows(b * n, n) = ws.x.middleRows(b * (n + 2), n);
+    latent_post_.forward(ws.heads, out);
   }
 
-  /// The transformer's n_layers block outputs [n + 2, d] (ControlNet trunk; the final norm, when
-  /// there is one, is not part of the blocks).
+  /// The transformer's n_layers block outputs [B (n + 2), d] (ControlNet trunk; the final norm, when
+  /// there is one, is not part of the blocks); text_emb [B, text_dim] as for forward.
   void trunk(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
              std::vector<Mat>& blocks, Workspace& ws) const {
-    tokens(z, timestep, text_emb, guidance, ws);
-    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st);
+    const Eigen::Index n = z.rows(), B = tokens(z, timestep, text_emb, guidance, ws);
+    transformer_.forward_(ws.x, nullptr, nullptr, nullptr, nullptr, &blocks, ws.st, B > 1 ? n + 2 : 0);
   }
 
-  /// The input tokens into ws.x [n + 2, d], n = z.rows() (models.Denoiser.tokens).
-  void tokens(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
-              Workspace& ws) const {
+  /// The input tokens into ws.x [B (n + 2), d], n = z.rows(), B = text_emb.rows() (models.Denoiser.tokens,
+  /// once per text row); returns B.
+  Eigen::Index tokens(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
+                      Workspace& ws) const {
     BPC_CHECK(z.rows() >= 1 && z.rows() <= c_.n_latent, "Denoiser: ", z.rows(),
               " latent tokens, the model takes 1 to ", c_.n_latent);
     detail::check_shape(z, z.rows(), c_.latent_dim, "Denoiser", "z");
-    detail::check_shape(text_emb, 1, c_.text_dim, "Denoiser", "text embedding");
+    BPC_CHECK(text_emb.rows() >= 1, "Denoiser: the text embedding has no rows");
+    detail::check_shape(text_emb, text_emb.rows(), c_.text_dim, "Denoiser", "text embedding");
     detail::timestep_sinusoid_into(ws.temb, timestep, c_.time_dim);
     if (c_.guidance_dim > 0) {
       BPC_CHECK(guidance.has_value(), "Denoiser: this denoiser embeds the guidance scale (guidance_dim ",
@@ -94,11 +108,15 @@ class Denoiser {
     time_linear_2_.forward(ws.t1, ws.t2);
     text_proj_.forward(text_emb, ws.text);
     latent_pre_.forward(z, ws.lat);
-    const std::int64_t n = z.rows(), nmax = c_.n_latent;
-    ws.x.resize(n + 2, c_.d_model);
-    ws.x.topRows(n) = ws.lat + query_pos_.topRows(n);
-    ws.x.row(n) = ws.t2 + query_pos_.row(nmax);
-    ws.x.row(n + 1) = ws.text + query_pos_.row(nmax + 1);
+    const std::int64_t n = z.rows(), nmax = c_.n_latent, B = text_emb.rows();
+    ws.x.resize(B * (n + 2), c_.d_model);
+    for (std::int64_t b = 0; b < B; ++b) {
+      const std::int64_t r = b * (n + 2);
+      ws.x.middleRows(r, n) = ws.lat + query_pos_.topRows(n);
+      ws.x.row(r + n) = ws.t2 + query_pos_.row(nmax);
+      ws.x.row(r + n + 1) = ws.text.row(b) + query_pos_.row(nmax + 1);
+    }
+    return B;
   }
 
   const DenoiserConfig& config() const { return c_; }

@@ -1,6 +1,7 @@
 // bpc/nn/attention.hpp - multi-head scaled dot-product attention (self and cross).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -101,12 +102,22 @@ class MultiheadAttention {
   /// Self-attention of query rows [r0, r0 + n), given every row of qkv (heads serial), written into y [n, d]
   /// through `ep` (Epilogue::kAdd: y += attention, the residual connection). The mask must have been
   /// validated (size, at least one key kept).
+  /// `segment` > 0: the rows are a batch of sequences of `segment` rows each (qkv.rows() a multiple of it), and
+  /// a query row attends only to the keys of its own sequence (block-diagonal attention; e.g. the
+  /// classifier-free-guidance pair in one pass); the mask must then be null. 0 = one sequence.
   void self_attend_rows(const Mat& qkv, Eigen::Index r0, Eigen::Index n, const Mask* mask, Eigen::Ref<Mat> y,
-                        RowScratch& s, Epilogue ep = Epilogue::kStore) const {
+                        RowScratch& s, Epilogue ep = Epilogue::kStore, Eigen::Index segment = 0) const {
     s.ctx.resize(n, d_);
-    for (std::int64_t h = 0; h < h_; ++h)
-      attend_head(qkv.middleRows(r0, n).leftCols(d_), qkv.middleCols(dp_, d_), qkv.middleCols(2 * dp_, d_), mask, h,
-                  s.self, s.ctx);
+    const Eigen::Index seg = segment > 0 ? segment : qkv.rows();
+    // The query rows [r0, r0 + n) cut into the pieces that lie inside one sequence.
+    for (Eigen::Index a = r0; a < r0 + n;) {
+      const Eigen::Index k0 = a / seg * seg, b = std::min(r0 + n, k0 + seg);
+      for (std::int64_t h = 0; h < h_; ++h)
+        attend_head(qkv.middleRows(a, b - a).leftCols(d_), qkv.middleRows(k0, seg).middleCols(dp_, d_),
+                    qkv.middleRows(k0, seg).middleCols(2 * dp_, d_), mask, h, s.self,
+                    s.ctx.row(a - r0).data(), s.ctx.outerStride());
+      a = b;
+    }
     out_proj_.forward_into(s.ctx, y, ep);
   }
   /// Cross-attention of query rows x [n, d] against memory [Tk, d] (validated mask), written into y [n, d]
@@ -116,7 +127,8 @@ class MultiheadAttention {
     project_cross(x, memory, s.q, s.kv);
     s.ctx.resize(x.rows(), d_);
     for (std::int64_t h = 0; h < h_; ++h)
-      attend_head(s.q.leftCols(d_), s.kv.leftCols(d_), s.kv.middleCols(dp_, d_), mask, h, s.cross, s.ctx);
+      attend_head(s.q.leftCols(d_), s.kv.leftCols(d_), s.kv.middleCols(dp_, d_), mask, h, s.cross, s.ctx.data(),
+                  s.ctx.outerStride());
     out_proj_.forward_into(s.ctx, y, ep);
   }
 
@@ -142,19 +154,20 @@ class MultiheadAttention {
                 kv.outerStride());
   }
 
-  // Head h: sc = softmax(q_h k_h^T / sqrt(dh)) (masked keys excluded), ctx's columns of head h = sc v_h.
+  // Head h: sc = softmax(q_h k_h^T / sqrt(dh)) (masked keys excluded), the columns of head h of ctx (row-major
+  // [Tq, d] at `ctx`, row stride `ld_ctx`) = sc v_h.
   // The score rows start 64-byte aligned whatever Tk: Eigen's vectorised row reductions in the softmax peel
   // by alignment, so the row-parallel stack (each thread its own buffer, rows at other offsets) rounds every
   // row exactly as one thread does.
   void attend_head(const MatRef& q, const MatRef& k, const MatRef& v, const Mask* mask, std::int64_t h,
-                   HeadScratch& s, Mat& ctx) const {
+                   HeadScratch& s, float* ctx, Eigen::Index ld_ctx) const {
     const Eigen::Index dh = d_ / h_, tq = q.rows(), tk = k.rows(), ld = (tk + 15) / 16 * 16;
     const PanelsView kt = pack_panels(k.data() + h * dh, k.outerStride(), dh, tk, /*transposed=*/true, s.keys);
     s.scores.resize(tq, ld);
     gemm_packed({q.data() + h * dh, q.outerStride(), dh}, tq, kt, nullptr, s.scores.data(), ld);
     softmax_rows_(s.scores.leftCols(tk), 1.0f / std::sqrt(static_cast<float>(dh)), mask);
     const PanelsView vh = pack_panels(v.data() + h * dh, v.outerStride(), tk, dh, /*transposed=*/false, s.values);
-    gemm_packed({s.scores.data(), ld, tk}, tq, vh, nullptr, ctx.data() + h * dh, ctx.outerStride());
+    gemm_packed({s.scores.data(), ld, tk}, tq, vh, nullptr, ctx + h * dh, ld_ctx);
   }
 
   // softmax(q k^T / sqrt(dh)) v per head (in parallel), then the output projection into y [Tq, d].
@@ -165,7 +178,7 @@ class MultiheadAttention {
     if (static_cast<std::int64_t>(s.heads.size()) != h_) s.heads.resize(h_);
     s.ctx.resize(tq, d_);
 #pragma omp parallel for schedule(static) if (h_ > 1 && tq * tk * dh > 32768)
-    for (std::int64_t h = 0; h < h_; ++h) attend_head(q, k, v, mask, h, s.heads[h], s.ctx);
+    for (std::int64_t h = 0; h < h_; ++h) attend_head(q, k, v, mask, h, s.heads[h], s.ctx.data(), s.ctx.outerStride());
     out_proj_.forward_into(s.ctx, y);
   }
 };

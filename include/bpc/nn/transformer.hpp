@@ -75,10 +75,12 @@ class TransformerLayer {
   /// Step 2 (after every row's qkv is ready): the rest of the layer for rows [r0, r0 + n) of x, in place.
   /// Shapes and masks must have been validated (forward_ and SkipTransformer::forward_ do). The residual
   /// adds and the GELU are the GEMMs' epilogues (out projections and linear2 add into x; linear1 applies GELU).
+  /// `segment`: self-attention inside sequences of that many rows (MultiheadAttention::self_attend_rows).
   void rest_rows(Mat& x, const Mat& qkv, const Mat* memory, const Mask* key_padding_mask,
-                 const Mask* memory_key_padding_mask, Eigen::Index r0, Eigen::Index n, RowScratch& s) const {
+                 const Mask* memory_key_padding_mask, Eigen::Index r0, Eigen::Index n, RowScratch& s,
+                 Eigen::Index segment = 0) const {
     auto xr = x.middleRows(r0, n);
-    self_attn_.self_attend_rows(qkv, r0, n, key_padding_mask, xr, s.attn, Epilogue::kAdd);
+    self_attn_.self_attend_rows(qkv, r0, n, key_padding_mask, xr, s.attn, Epilogue::kAdd, segment);
     norm1_.forward_rows_(x, r0, n);
     const LayerNorm* ff_norm = &norm2_;
     if (decoder_) {
@@ -165,8 +167,12 @@ class SkipTransformer {
   /// - key_padding_mask (T entries) / memory_key_padding_mask (Tk entries): nullable, nonzero = padded.
   /// - residuals: nullable; n_layers matrices, each [T, d] or empty (= no residual for that block).
   /// - blocks: nullable; receives the n_layers block outputs (after their residuals, before the final norm).
+  /// - segment: 0, or x holds a batch of x.rows() / segment sequences of `segment` rows each that run as one
+  ///   (every row-wise product on all rows, self-attention block-diagonal); encoder variant, no mask. Each
+  ///   sequence's rows come out as that sequence alone would give them, up to the order of float sums.
   void forward_(Mat& x, const Mat* memory, const Mask* key_padding_mask, const Mask* memory_key_padding_mask,
-                const std::vector<Mat>* residuals, std::vector<Mat>* blocks, Scratch& s) const {
+                const std::vector<Mat>* residuals, std::vector<Mat>* blocks, Scratch& s,
+                Eigen::Index segment = 0) const {
     BPC_CHECK(x.cols() == cfg_.d_model, "SkipTransformer: input has ", x.cols(), " columns, expected ", cfg_.d_model);
     if (residuals) {
       BPC_CHECK(static_cast<std::int64_t>(residuals->size()) == cfg_.n_layers, "SkipTransformer: got ",
@@ -177,6 +183,9 @@ class SkipTransformer {
     }
     const Eigen::Index T = x.rows(), d = cfg_.d_model;
     BPC_CHECK(T > 0, "SkipTransformer: empty input");
+    BPC_CHECK(segment >= 0 && (segment == 0 || (T % segment == 0 && !cfg_.decoder && key_padding_mask == nullptr)),
+              "SkipTransformer: a batch of sequences of ", segment, " rows needs an encoder stack, no mask and a "
+              "multiple of ", segment, " rows, got ", T);
     // Everything that can fail is checked here: nothing may throw inside the parallel region.
     const auto check_mask = MultiheadAttention::check_key_padding_mask;
     check_mask(key_padding_mask, T, "key_padding_mask");
@@ -211,7 +220,7 @@ class SkipTransformer {
         if (nt > 1) {
 #pragma omp barrier
         }
-        layer.rest_rows(x, qkv, memory, key_padding_mask, memory_key_padding_mask, r0, n, rs);
+        layer.rest_rows(x, qkv, memory, key_padding_mask, memory_key_padding_mask, r0, n, rs, segment);
         if (residuals && (*residuals)[l].size()) x.middleRows(r0, n) += (*residuals)[l].middleRows(r0, n);
         if (blocks) (*blocks)[l].middleRows(r0, n) = x.middleRows(r0, n);
         ++l;

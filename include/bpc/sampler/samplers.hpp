@@ -7,7 +7,10 @@
 // that writes its prediction (epsilon for DDIM / LCM, velocity for flow) into `out` (same shape as z; the
 // callable may resize it). `timestep` is the integer DDPM timestep (as a double) for DDIM / LCM and the
 // flow time in [0, 1] for flow. `conditional` = false asks for the unconditional branch of CFG; LCM
-// always calls with true. The same sampler code therefore drives the backbone alone or backbone +
+// always calls with true. A callable that also has the overload
+//     void predict(const Mat& z, double timestep, CfgPair, Mat& out_conditional, Mat& out_unconditional)
+// gets both branches of a guided DDIM / flow step in that one call (so it can run them as one batched pass);
+// without it the sampler makes the two calls. The same sampler code therefore drives the backbone alone or backbone +
 // Phase ControlNet: the callable decides. The callable is a template parameter (no std::function, no
 // allocation): any lambda or functor works.
 //
@@ -22,6 +25,7 @@
 
 #include <cmath>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "bpc/core/error.hpp"
@@ -39,6 +43,9 @@ struct SamplerScratch {
   Mat noise;   ///< LCM re-noising tensor drawn from an Rng
 };
 
+/// Tag of the two-branch predict overload (the classifier-free-guidance pair in one call).
+struct CfgPair {};
+
 namespace detail {
 inline void check_pred(const Mat& z, const Mat& p, const char* who) {
   BPC_CHECK(p.rows() == z.rows() && p.cols() == z.cols(), who, ": the model returned a [", p.rows(), ", ", p.cols(),
@@ -49,6 +56,19 @@ inline void cfg_combine(Mat& pred_c, const Mat& pred_u, double guidance) {
   const float g = static_cast<float>(guidance);
   pred_c = pred_u + g * (pred_c - pred_u);
 }
+// Both CFG branches into s.pred_c / s.pred_u: one call when the callable takes a CfgPair, else two.
+template <class Predict>
+void predict_pair(Predict& predict, const Mat& z, double t, SamplerScratch& s, const char* who) {
+  if constexpr (std::is_invocable_v<Predict&, const Mat&, double, CfgPair, Mat&, Mat&>) {
+    predict(z, t, CfgPair{}, s.pred_c, s.pred_u);
+  } else {
+    predict(z, t, true, s.pred_c);
+    predict(z, t, false, s.pred_u);
+  }
+  check_pred(z, s.pred_c, who);
+  check_pred(z, s.pred_u, who);
+}
+
 }  // namespace detail
 
 /// DDIM, eta = 0, with classifier-free guidance eps = u + s (c - u) (no unconditional call when
@@ -63,12 +83,12 @@ void ddim_sample(Predict&& predict, Mat& z, const DDPMSchedule& schedule, int nu
   const int T = schedule.num_train_steps();
   const int ratio = T / num_steps;
   for (int t : ddim_timesteps(num_steps, T, steps_offset)) {
-    predict(static_cast<const Mat&>(z), static_cast<double>(t), true, s.pred_c);
-    detail::check_pred(z, s.pred_c, "DDIM");
     if (guidance != 1.0) {
-      predict(static_cast<const Mat&>(z), static_cast<double>(t), false, s.pred_u);
-      detail::check_pred(z, s.pred_u, "DDIM");
+      detail::predict_pair(predict, z, static_cast<double>(t), s, "DDIM");
       detail::cfg_combine(s.pred_c, s.pred_u, guidance);
+    } else {
+      predict(static_cast<const Mat&>(z), static_cast<double>(t), true, s.pred_c);
+      detail::check_pred(z, s.pred_c, "DDIM");
     }
     const double a = schedule.abar(t);
     const int prev = t - ratio;
@@ -145,12 +165,12 @@ void flow_sample(Predict&& predict, Mat& z, int num_steps = 10, double guidance 
   for (int i = 0; i < num_steps; ++i) {
     const double t = 1.0 - static_cast<double>(i) / num_steps;
     const double t_next = 1.0 - static_cast<double>(i + 1) / num_steps;
-    predict(static_cast<const Mat&>(z), t, true, s.pred_c);
-    detail::check_pred(z, s.pred_c, "flow");
     if (guidance != 1.0) {
-      predict(static_cast<const Mat&>(z), t, false, s.pred_u);
-      detail::check_pred(z, s.pred_u, "flow");
+      detail::predict_pair(predict, z, t, s, "flow");
       detail::cfg_combine(s.pred_c, s.pred_u, guidance);
+    } else {
+      predict(static_cast<const Mat&>(z), t, true, s.pred_c);
+      detail::check_pred(z, s.pred_c, "flow");
     }
     z += static_cast<float>(t_next - t) * s.pred_c;
   }
