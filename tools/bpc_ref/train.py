@@ -552,15 +552,36 @@ def pick_embeddings(embs, idx, rng):
     return torch.stack([embs[i][rng.randrange(embs[i].shape[0])] for i in idx])
 
 
+def flow_as_vp_teacher(flow, zt, t, emb, abar, tmask=None):
+    """The (epsilon, x0) prediction of a rectified-flow backbone for a DDPM-noised latent zt = a x0 + b eps at
+    steps t (a = sqrt(abar_t), b = sqrt(1 - abar_t)): the two paths differ only by a scale, zt / (a + b) =
+    (1 - s) x0 + s eps with s = b / (a + b), so the flow's velocity v = eps - x0 at flow time s gives
+    x0 = x_s - s v and eps = x_s + (1 - s) v (exact for a flow that predicts the true velocity)."""
+    a = abar[t].sqrt()[:, None, None]
+    b = (1 - abar[t]).sqrt()[:, None, None]
+    s = b / (a + b)
+    xs = zt / (a + b)
+    v = flow(xs, 1000 * s[:, 0, 0], emb, tmask=tmask)
+    return xs + (1 - s) * v, xs - s * v
+
+
 def stage_lcm(args, cfg):
-    """Latent consistency distillation of the DDPM backbone (MotionLCM recipe, DDIM solver, skip k)."""
+    """Latent consistency distillation (MotionLCM recipe, DDIM solver, skip k) of a teacher: the DDPM backbone, or
+    with train.lcm.teacher "flow" the rectified-flow backbone read on the DDPM path (flow_as_vp_teacher). The
+    student starts from the DDPM backbone's weights either way (same epsilon output)."""
     tc, lc = cfg["train"]["lcm"], cfg["lcm"]
+    teacher_kind = tc.get("teacher", "ddpm")
+    if teacher_kind not in ("ddpm", "flow"):
+        sys.exit("train.lcm.teacher must be 'ddpm' or 'flow', got %r" % teacher_kind)
     data = MotionData(args.cache, "train")
     lat = LatentSet(args, data)
     text, vocab, ck = frozen_text(args, cfg)
     den_ck = load_final(args, "denoiser")
     teacher = Denoiser(denoiser_cfg(cfg))
-    teacher.load_state_dict(den_ck["modules"]["denoiser"])
+    if teacher_kind == "flow":
+        teacher.load_state_dict(load_final(args, "flow")["modules"]["flow"])
+    else:
+        teacher.load_state_dict(den_ck["modules"]["denoiser"])
     teacher.eval()
     student = Denoiser(denoiser_cfg(cfg, lc["guidance_dim"]))
     missing = student.load_state_dict(den_ck["modules"]["denoiser"], strict=False)
@@ -600,9 +621,13 @@ def stage_lcm(args, cfg):
         cs, co = boundary(t)
         pred = co * x0_of(zt, student(zt, t.float(), emb, w, tmask=tmask), t) + cs * zt
         with torch.no_grad():
-            eps_c = teacher(zt, t.float(), emb, tmask=tmask)
-            eps_u = teacher(zt, t.float(), torch.zeros_like(emb), tmask=tmask)
-            x0_c, x0_u = x0_of(zt, eps_c, t), x0_of(zt, eps_u, t)
+            if teacher_kind == "flow":
+                eps_c, x0_c = flow_as_vp_teacher(teacher, zt, t, emb, abar, tmask)
+                eps_u, x0_u = flow_as_vp_teacher(teacher, zt, t, torch.zeros_like(emb), abar, tmask)
+            else:
+                eps_c = teacher(zt, t.float(), emb, tmask=tmask)
+                eps_u = teacher(zt, t.float(), torch.zeros_like(emb), tmask=tmask)
+                x0_c, x0_u = x0_of(zt, eps_c, t), x0_of(zt, eps_u, t)
             x0 = x0_c + w[:, None, None] * (x0_c - x0_u)
             eps = eps_c + w[:, None, None] * (eps_c - eps_u)
             ap = abar[t_prev][:, None, None]
