@@ -994,11 +994,11 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
   };
   // DDIM / flow with guidance: the conditional and the unconditional branch as one batch of two sequences
   // (same numbers as two calls; half the weight traffic of the small token stacks).
+  c.emb_pair.resize(2, emb.cols());  // once per sampler run, not per step
+  c.emb_pair.row(0) = emb;
+  c.emb_pair.row(1) = c.zero;
   auto predict_pair = [&](const Mat& z, double t, CfgPair, Mat& out_c, Mat& out_u) {
     report(step++);
-    c.emb_pair.resize(2, emb.cols());
-    c.emb_pair.row(0) = emb;
-    c.emb_pair.row(1) = c.zero;
     networks(network_input(z, t), t, c.emb_pair, c.pred_pair);
     const Eigen::Index n = z.rows();
     out_c = c.pred_pair.topRows(n);

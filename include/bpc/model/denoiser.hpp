@@ -33,7 +33,7 @@ class Denoiser {
     Mat lat;                  ///< [n, d]
     Mat heads;                ///< [B n, d] the latent rows of a batch of B > 1 sequences
     Mat temb, gemb, tc, t1, t2;  ///< time-token pipeline [1, *]
-    Mat text;                 ///< [1, d]
+    Mat text;                 ///< [B, d] projected text rows
   };
 
   Denoiser() = default;
@@ -61,7 +61,7 @@ class Denoiser {
   /// Batch of texts: text_emb [B, text_dim] runs B sequences (same z, time and guidance, text row b) in one pass
   /// (e.g. the classifier-free-guidance pair: conditional and zero embedding): out [B n, latent_dim] holds
   /// sequence b's prediction in rows [b n, (b + 1) n), residuals are [B (n + 2), d] (sequence b's rows at
-  /// b (n + 2)). Each sequence gives what a call with its text row alone gives (tests/test_cfg_batch.cpp).
+  /// b (n + 2)). Each sequence gives what a call with its text row alone gives (Models.DenoiserBatchOfTexts).
   void forward(const MatRef& z, double timestep, const MatRef& text_emb, std::optional<double> guidance,
                const std::vector<Mat>* residuals, Mat& out, Workspace& ws) const {
     BPC_CHECK(with_head_, "Denoiser::forward: this is a head-less ControlNet trunk; use trunk()");
