@@ -663,7 +663,8 @@ void expect_phase_close(const Mat& s, const Golden& g, const std::string& name, 
 // A, B, F (a power-weighted mean frequency in Hz, up to fps/2 = 10): tol 1e-5; S (cycles, compared modulo 1):
 // tol 1e-5 absolute. model_phase_extractor: window 41 (the shipped one) over 30 frames and over 3 frames
 // (T < N: edge replication fills most of every window); model_phase_extractor_nonorm: norm "none" (no
-// LayerNorms, no enc_norm1 / dec_norm1 tensors), window 11. Then the PAE decoder on the reference parameters
+// LayerNorms, no enc_norm1 / dec_norm1 tensors), window 11; model_phase_extractor_rootrel: the same with the
+// root-relative input. Then the PAE decoder on the reference parameters
 // of frame 5: curves and reconstruction tol 1e-5.
 static void check_phase_extractor_golden(const char* name) {
   SCOPED_TRACE(name);
@@ -697,6 +698,8 @@ static void check_phase_extractor_golden(const char* name) {
 
 TEST(GoldenModels, PhaseExtractor) { check_phase_extractor_golden("model_phase_extractor"); }
 TEST(GoldenModels, PhaseExtractorNoNorm) { check_phase_extractor_golden("model_phase_extractor_nonorm"); }
+// Root-relative input (config root_relative: features 16-18; tensors ref_scale_<part>, ref_offset_<part>).
+TEST(GoldenModels, PhaseExtractorRootRelative) { check_phase_extractor_golden("model_phase_extractor_rootrel"); }
 
 // norm: "none" has no norm tensors ("layer" on such weights names the missing one), other values are errors.
 TEST(Models, PhaseExtractorNormConfig) {
@@ -717,6 +720,31 @@ TEST(Models, PhaseExtractorNormConfig) {
     EXPECT_NE(std::string(e.what()).find("pae.norm: must be 'layer' or 'none', got 'batch'"), std::string::npos)
         << e.what();
   }
+}
+
+// root_relative needs the root's 3 features and the ref_* tensors; without the key those tensors are unknown.
+TEST(Models, PhaseExtractorRootRelativeConfig) {
+  Golden g("model_phase_extractor_rootrel");
+  nlohmann::json j = config_of(g).json();
+  auto error_of = [&](const nlohmann::json& cfg) {
+    return test::error_message([&] {
+      WeightMap w = g.weights();
+      PhaseExtractor ext(Config(cfg, "model.json", "components.phase_extractor.config"), w);
+      w.finish();
+    });
+  };
+  j["root_relative"] = {16, 17};
+  EXPECT_NE(error_of(j).find("root_relative: expected the root's 3 velocity features, got 2"), std::string::npos)
+      << error_of(j);
+  j["root_relative"] = {16, 17, -1};
+  EXPECT_NE(error_of(j).find("root_relative: negative feature index -1"), std::string::npos) << error_of(j);
+  j["root_relative"] = {16, 17, 25};  // beyond the features given to extract()
+  PhaseExtractor ext(Config(j, "model.json", "components.phase_extractor.config"), g.weights());
+  PhaseExtractor::Workspace ws;
+  phase::PhaseParams p;
+  EXPECT_THROW(ext.extract(Mat::Zero(10, 20), p, ws), Error);
+  j.erase("root_relative");
+  EXPECT_NE(error_of(j).find("ref_scale_left_up"), std::string::npos) << error_of(j);
 }
 
 // Threads only split the frames: identical results for 1 and 2 threads; no allocation once warm.

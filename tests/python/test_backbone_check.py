@@ -1,5 +1,7 @@
 """bpc_ref.backbone_check's gait-band measure: a token sequence oscillating in the band scores near 1, a slow drift
-and white noise score low."""
+and white noise score low; the wave-return measure at noise level 0 is the VAE's round trip."""
+import json
+import os
 import unittest
 
 import numpy as np
@@ -30,3 +32,39 @@ class GaitBandTests(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+CACHE = os.path.join(os.path.dirname(__file__), "..", "..", "cache", "motion")
+MODEL = os.path.join(os.path.dirname(__file__), "..", "..", "data", "model")
+
+
+@unittest.skipUnless(os.path.exists(os.path.join(CACHE, "meta.json")), "no dataset cache")
+class WaveReturnTests(unittest.TestCase):
+    def test_level_zero_is_the_vae_round_trip(self):
+        import torch
+        from bpc_ref import train as T
+        from bpc_ref.backbone_check import wave_return
+        from bpc_ref.evaluate_vae import WAVE_HAND, fast_motion
+        from bpc_ref.features import recover_from_ric
+        from bpc_ref.pipeline import Model
+        torch.set_num_threads(1)
+        m = Model(MODEL)
+        res = wave_return(m, CACHE, levels=(0.0, 0.3), max_clips=3)
+        self.assertEqual(sorted(res), ["real", "t0=0.00", "t0=0.30"])
+        self.assertEqual({r["clips"] for r in res.values()}, {3})
+        # t0 = 0 calls no denoiser: the waving hand of each clip's encode -> decode, computed here directly
+        data = T.MotionData(CACHE, "test")
+        joints = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))["joints"]
+        mean, std = torch.from_numpy(data.mean).double(), torch.from_numpy(data.std).double()
+        sizes = []
+        for i, c in enumerate(data.clips):
+            if c["content"] in WAVE_HAND and not c.get("mirrored") and len(sizes) < 3:
+                x = data.feats[i][None].to(m.dtype)
+                with torch.no_grad():
+                    mu, _ = m.vae.encode(x)
+                    y = m.vae.decode(mu, x.shape[1])[0].double() * std + mean
+                sizes.append(fast_motion(recover_from_ric(y).numpy(), joints.index(WAVE_HAND[c["content"]]))[0])
+        self.assertAlmostEqual(res["t0=0.00"]["fast_cm"], round(100 * float(np.median(sizes)), 1), places=1)
+        for r in res.values():
+            self.assertGreaterEqual(r["share_waving"], 0.0)
+            self.assertLessEqual(r["share_waving"], 1.0)

@@ -1,7 +1,8 @@
-"""Does a latent backbone model a sequence or a set? Two measures on the test split's real walk latents (issue 9).
+"""Does a latent backbone model a sequence or a set, and does it keep a wave? Measures on the test split (issue 9).
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model [--backbone flow]
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --run RUN --config CFG
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --waves
 
 - **order sensitivity**: a real walk latent (normalised, >= 120 frames) noised to level t; the backbone's clean-latent
   prediction with the tokens in their order, and with the tokens shuffled (prediction un-shuffled afterwards);
@@ -13,6 +14,12 @@
   the band of a 0.75-1.125 Hz gait (0.3-0.45 cycles per token at 8 frames per token and 20 fps, 0.15-0.225 at 4)
   for sampled latents of "a person walks forward" (196 frames, 8 seeds, the model's sampler defaults) and for
   the real walk latents.
+
+- **wave return** (`--waves`, flow backbone): where the backbone loses a wave. Each real test wave's latent is
+  noised to flow time t0 and integrated back to t0 = 0 with its caption (Euler, the model's flow guidance, steps
+  20 t0), decoded; the waving hand's motion above 0.4 Hz (evaluate_vae.fast_motion) is compared with the real clip:
+  median size (cm), median frequency (Hz) and the share of clips whose dominant frequency is >= 0.4 Hz. A backbone
+  that keeps the wave scores like the real clips at every t0; one that regresses to the raise loses it as t0 grows.
 
 With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
 rest from --model, so a stage can be checked while it trains. Prints one JSON line.
@@ -104,6 +111,59 @@ def check(m, kind, cache="cache/motion", split="test", levels=(0.3, 0.6, 0.85, 0
             "gait_band_real": round(float(np.mean([gait_band_fraction(z.numpy(), band) for z in real])), 3)}
 
 
+WAVE_LEVELS = (0.0, 0.3, 0.6, 0.85, 1.0)
+
+
+@torch.no_grad()
+def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guidance=None, seed=0, max_clips=None):
+    """The wave-return measure (module docstring) of the flow backbone: {"real": {...}, "t0=0.30": {...}, ...}."""
+    from .evaluate_vae import WAVE_CUTOFF_HZ, WAVE_HAND, fast_motion
+    from .features import recover_from_ric
+    data = T.MotionData(cache, split)
+    joints = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))["joints"]
+    mean, std = torch.from_numpy(data.mean).double(), torch.from_numpy(data.std).double()
+    den = m.denoisers["flow"]
+    g = m.meta["sampling"]["flow_guidance"] if guidance is None else guidance
+    gen = torch.Generator().manual_seed(seed)
+
+    def hand_motion(feats, j):
+        return fast_motion(recover_from_ric(feats.double() * std + mean).numpy(), j)
+
+    rows = {"real": []}
+    for i, c in enumerate(data.clips):
+        hand = WAVE_HAND.get(c["content"])
+        if not hand or c.get("mirrored"):
+            continue
+        if max_clips is not None and len(rows["real"]) >= max_clips:
+            break
+        j = joints.index(hand)
+        x = data.feats[i][None].to(m.dtype)
+        mu, _ = m.vae.encode(x)
+        n = mu.shape[1]
+        z0 = (mu - m.latent_mean[:n]) / m.latent_std[:n]
+        emb = m.embed(data.captions[i][0])[None].to(m.dtype)
+        eps = torch.randn(z0.shape, generator=gen).to(m.dtype)
+        rows["real"].append(hand_motion(x[0], j))
+        for t0 in levels:
+            z = (1 - t0) * z0 + t0 * eps
+            steps = max(1, int(round(20 * t0))) if t0 > 0 else 0
+            for k in range(steps):
+                t, tn = t0 * (1 - k / steps), t0 * (1 - (k + 1) / steps)
+                tt = torch.tensor([1000.0 * t], dtype=m.dtype)
+                vc = den(z, tt, emb)
+                vu = den(z, tt, torch.zeros_like(emb))
+                z = z + (tn - t) * (vu + g * (vc - vu))
+            y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], x.shape[1])
+            rows.setdefault("t0=%.2f" % t0, []).append(hand_motion(y[0], j))
+    out = {}
+    for k, v in rows.items():
+        v = np.array(v)
+        out[k] = {"clips": len(v), "fast_cm": round(100 * float(np.median(v[:, 0])), 1),
+                  "hz": round(float(np.median(v[:, 1])), 2),
+                  "share_waving": round(float(np.mean(v[:, 1] >= WAVE_CUTOFF_HZ)), 2)}
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default="data/model")
@@ -112,7 +172,10 @@ def main(argv=None):
     ap.add_argument("--config", default="tools/bpc_ref/configs/shipped.json", help="training config of --run")
     ap.add_argument("--cache", default="cache/motion")
     ap.add_argument("--split", default="test")
+    ap.add_argument("--waves", action="store_true", help="the wave-return measure instead (flow backbone)")
     args = ap.parse_args(argv)
+    if args.waves and args.backbone != "flow":
+        ap.error("--waves measures the flow backbone (give --backbone flow)")
     torch.set_num_threads(1)
     m = Model(args.model)
     out = {"model": args.model}
@@ -126,7 +189,10 @@ def main(argv=None):
         den.eval()
         m.denoisers[args.backbone] = den
         out.update(run=args.run, step=ck["step"])
-    out.update(check(m, args.backbone, args.cache, args.split))
+    if args.waves:
+        out.update(wave_return=wave_return(m, args.cache, args.split))
+    else:
+        out.update(check(m, args.backbone, args.cache, args.split))
     print(json.dumps(out))
 
 

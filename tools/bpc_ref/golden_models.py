@@ -231,6 +231,11 @@ def _controlnet_fpt():
 def _phase_extractor_case(name, cfg):
     g = generator(name)
     ext = randomize_(PhaseExtractor(cfg), g)
+    if cfg.get("root_relative") is not None:
+        for part in PARTS:  # root-relative input coefficients (set from data statistics in training)
+            for kind in ("ref_scale_", "ref_offset_"):
+                buf = getattr(ext, kind + part)
+                buf.copy_(randn(g, *buf.shape).to(buf.dtype))
     nfeats = 20
     out = {**weights(ext), "in.config_json": config_array(cfg)}
     for name, t in (("", 30), ("_short", 3)):
@@ -253,6 +258,14 @@ def _phase_extractor_case(name, cfg):
 @case("model_phase_extractor")
 def _phase_extractor():
     return _phase_extractor_case("model_phase_extractor", PAE_CFG)
+
+
+@case("model_phase_extractor_rootrel")
+def _phase_extractor_rootrel():
+    """Root-relative input (`root_relative` features 16-18, random ref_scale_* / ref_offset_*), norm "none", window 11."""
+    return _phase_extractor_case("model_phase_extractor_rootrel",
+                                 dict(PAE_CFG, root_relative=[16, 17, 18],
+                                      pae=dict(PAE_CFG["pae"], norm="none", window=11)))
 
 
 @case("model_phase_extractor_nonorm")

@@ -25,7 +25,14 @@ def resolve_part(name):
 
 class PhaseExtractor(torch.nn.Module):
     """One periodic autoencoder per body part, fed the normalised root-frame velocities of that part's
-    joints. cfg: {"parts": {part: [feature indices]}, "pae": PAE cfg without in_channels, "with_offset": bool}."""
+    joints. cfg: {"parts": {part: [feature indices]}, "pae": PAE cfg without in_channels, "with_offset": bool,
+    optional "root_relative": [3 feature indices of the root joint's velocity]}.
+
+    With root_relative, a part's input is its joints' velocity minus the root joint's, in raw units over the
+    joint's own std: f[idx] - ref_scale * f[ref] + ref_offset in normalised features (buffers ref_scale_<part>,
+    ref_offset_<part>, set from the dataset statistics by set_input_stats and saved with the weights). The plain
+    velocities carry the whole body's travel and bounce, which swamps a part's own rhythm (a slowed leg reads as
+    the root's unchanged step bounce; docs/extractor_check.md)."""
 
     def __init__(self, cfg):
         super().__init__()
@@ -34,12 +41,35 @@ class PhaseExtractor(torch.nn.Module):
         for p in PARTS:
             pcfg = dict(cfg["pae"], in_channels=len(cfg["parts"][p]))
             self.parts[p] = PeriodicAutoencoder(pcfg)
+        ref = cfg.get("root_relative")
+        if ref is not None and len(ref) != 3:
+            raise ValueError("phase extractor root_relative must list the root's 3 velocity features, got %r" % (ref,))
         for p in PARTS:
-            self.register_buffer("idx_" + p, torch.tensor(cfg["parts"][p], dtype=torch.long), persistent=False)
+            idx = cfg["parts"][p]
+            self.register_buffer("idx_" + p, torch.tensor(idx, dtype=torch.long), persistent=False)
+            if ref is not None:
+                # channel c of the part is axis (c mod 3) of one of its joints: its reference is the root's axis
+                self.register_buffer("ref_" + p, torch.tensor([ref[c % 3] for c in range(len(idx))]), persistent=False)
+                self.register_buffer("ref_scale_" + p, torch.zeros(len(idx)))
+                self.register_buffer("ref_offset_" + p, torch.zeros(len(idx)))
+
+    def set_input_stats(self, mean, std):
+        """Root-relative input coefficients from the feature normalisation (mean, std [nfeats] tensors):
+        (raw_j - raw_root) / std_j = f_j - (std_root / std_j) f_root + (mean_j - mean_root) / std_j."""
+        if self.cfg.get("root_relative") is None:
+            return
+        for p in PARTS:
+            idx, ref = getattr(self, "idx_" + p), getattr(self, "ref_" + p)
+            getattr(self, "ref_scale_" + p).copy_(std[ref] / std[idx])
+            getattr(self, "ref_offset_" + p).copy_((mean[idx] - mean[ref]) / std[idx])
 
     def part_input(self, feats, part):
         """feats [B, T, nfeats] normalised -> [B, T, C_part]."""
-        return feats[..., getattr(self, "idx_" + part)]
+        x = feats[..., getattr(self, "idx_" + part)]
+        if self.cfg.get("root_relative") is not None:
+            x = x - getattr(self, "ref_scale_" + part) * feats[..., getattr(self, "ref_" + part)] \
+                + getattr(self, "ref_offset_" + part)
+        return x
 
     def extract(self, feats, frame_stride=1):
         """Per-frame parameters. feats [B, T, nfeats] -> dict of A, F, S, B each [B, T', 5, K]

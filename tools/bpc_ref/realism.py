@@ -220,6 +220,7 @@ def render_long(report, args):
              "(spread along the motion); `long / 196` = ratio of the medians." %
              (args.long, args.split, args.seeds, args.long), ""]
     head = "| label | motion | n | " + " | ".join(c[1] for c in COLS) + " |"
+    lines += long_summary(report)
     for content in sorted(report):
         lines += ["## %s" % content, "", head, "|---" * (len(COLS) + 3) + "|"]
         for sampler, d in report[content].items():
@@ -240,6 +241,33 @@ def render_long(report, args):
             lines.append("| %s | %s long / 196 | | " % (content, sampler) + " | ".join(ratio) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
+
+
+def long_summary(report):
+    """Markdown lines: per measure, the ratio long / single window of the medians over every label x sampler row
+    (median, range, rows within 0.8-1.25) and over the locomotion rows."""
+    ratios = {k: [] for k, _, _ in COLS}
+    loco = {k: [] for k, _, _ in COLS}
+    for content, by_sampler in report.items():
+        for d in by_sampler.values():
+            flat = [r for p in d["pieces"] for r in p]
+            for k, _, _ in COLS:
+                a, b = med(flat, k), med(d["single"], k)
+                if np.isfinite(a) and np.isfinite(b) and abs(b) > 1e-9:
+                    ratios[k].append(a / b)
+                    if content in LOCOMOTION:
+                        loco[k].append(a / b)
+    lines = ["## Summary: long / single window", "",
+             "| measure | median ratio | range | rows within 0.8-1.25 | locomotion rows: median, range |",
+             "|---|---|---|---|---|"]
+    for k, name, _ in COLS:
+        v, lv = np.array(ratios[k]), np.array(loco[k])
+        if not len(v):
+            continue
+        lines.append("| %s | %.2f | %.2f-%.2f | %d / %d | %s |" % (
+            name, np.median(v), v.min(), v.max(), int(((v >= 0.8) & (v <= 1.25)).sum()), len(v),
+            "%.2f, %.2f-%.2f" % (np.median(lv), lv.min(), lv.max()) if len(lv) else "-"))
+    return lines + [""]
 
 
 def med(rows, key):

@@ -683,10 +683,35 @@ def stage_flow(args, cfg):
 
 def phase_cfg(cfg):
     skel = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))
-    return {"parts": part_feature_indices(skel), "with_offset": cfg["phase"]["with_offset"],
-            "pae": dict({"hidden": cfg["phase"]["hidden"], "channels": cfg["phase"]["channels"],
-                         "window": cfg["phase"]["window"], "fps": cfg["fps"]},
-                        **({"norm": cfg["phase"]["norm"]} if "norm" in cfg["phase"] else {}))}
+    out = {"parts": part_feature_indices(skel), "with_offset": cfg["phase"]["with_offset"],
+           "pae": dict({"hidden": cfg["phase"]["hidden"], "channels": cfg["phase"]["channels"],
+                        "window": cfg["phase"]["window"], "fps": cfg["fps"]},
+                       **({"norm": cfg["phase"]["norm"]} if "norm" in cfg["phase"] else {}))}
+    inp = cfg["phase"].get("input", "velocity")
+    if inp not in ("velocity", "root_relative"):
+        sys.exit("phase.input must be 'velocity' or 'root_relative', got %r" % inp)
+    if inp == "root_relative":
+        start = {g["name"]: g for g in skel["feature_groups"]}["local_vel"]["start"]
+        out["root_relative"] = [start + c for c in range(3)]  # joint 0 (Hips)
+    return out
+
+
+def pae_window(f, centre, half, rate, vel_mean, vel_std, vel_idx):
+    """The 2 half + 1 frame window of normalised features f [T, F] centred on frame `centre`, played `rate` times
+    as fast: frames centre + k rate (k = -half..half) linearly interpolated, clamped at the clip's ends (edge
+    replication, as centred_windows), and the velocity channels vel_idx (per-frame displacements) multiplied by
+    rate in raw units (vel_mean / vel_std: their normalisation). rate 1 gives the plain window exactly."""
+    t = f.shape[0]
+    pos = (centre + rate * torch.arange(-half, half + 1, dtype=torch.float64)).clamp(0, t - 1)
+    if rate == 1.0:
+        return f[pos.long()]
+    lo = pos.floor().long()
+    hi = (lo + 1).clamp(max=t - 1)
+    w = (pos - lo.double()).float()[:, None]
+    win = f[lo] * (1 - w) + f[hi] * w
+    raw = win[:, vel_idx] * vel_std + vel_mean
+    win[:, vel_idx] = (raw * rate - vel_mean) / vel_std
+    return win
 
 
 def stage_pae(args, cfg):
@@ -694,10 +719,19 @@ def stage_pae(args, cfg):
     tc = cfg["train"]["pae"]
     data = MotionData(args.cache, "train")
     ext = PhaseExtractor(phase_cfg(cfg))
+    ext.set_input_stats(torch.from_numpy(data.mean), torch.from_numpy(data.std))
     opt = adamw(ext.parameters(), tc["lr"])
     st = Stage(args, "pae", {"extractor": ext}, opt, tc["steps"], warmup=100)
     n = cfg["phase"]["window"]
     half = n // 2
+    # Optional time-warp augmentation (train.pae.time_warp [lo, hi], time_warp_prob): without it the extractor's
+    # F hardly follows a slowed-down motion (docs/extractor_check.md), since the data's periodic motion sits near 1 Hz.
+    warp, warp_prob = tc.get("time_warp"), tc.get("time_warp_prob", 0.5)
+    if warp is not None and not (0 < warp[0] <= warp[1]):
+        sys.exit("train.pae.time_warp must be [lo, hi] with 0 < lo <= hi, got %r" % (warp,))
+    vel_idx = torch.tensor(sorted({i for p in PARTS for i in ext.cfg["parts"][p]} | set(ext.cfg.get("root_relative") or [])),
+                           dtype=torch.long)
+    vel_mean, vel_std = torch.from_numpy(data.mean)[vel_idx], torch.from_numpy(data.std)[vel_idx]
     rng = random.Random(3 + st.step)
     torch.manual_seed(3 + st.step)
     while not st.done() and not st.out_of_time():
@@ -707,8 +741,10 @@ def stage_pae(args, cfg):
             i = rng.randrange(len(data))
             f = data.feats[i]
             c = rng.randrange(f.shape[0])
-            pos = torch.arange(c - half, c + half + 1).clamp(0, f.shape[0] - 1)  # edge replication
-            wins.append(f[pos])
+            rate = 1.0
+            if warp and rng.random() < warp_prob:
+                rate = math.exp(rng.uniform(math.log(warp[0]), math.log(warp[1])))
+            wins.append(pae_window(f, c, half, rate, vel_mean, vel_std, vel_idx))
         x = torch.stack(wins)  # [B, n, F]
         losses = {}
         total = 0.0

@@ -239,6 +239,10 @@ struct PhaseExtractorConfig {
   std::vector<std::vector<std::int64_t>> part_features;  ///< phase_parts() order
   std::vector<PaeConfig> pae;                            ///< one per part (in_channels = its feature count)
   bool with_offset = false;
+  /// Optional (`root_relative`): the root joint's 3 velocity features. When given, a part's input channel c is
+  /// f[idx c] - ref_scale_<part>[c] f[root (c mod 3)] + ref_offset_<part>[c] (the joint's velocity relative to
+  /// the root's, phase.PhaseExtractor); empty = the plain features (models before it).
+  std::vector<std::int64_t> root_relative;
   static PhaseExtractorConfig from(const Config& c) {
     PhaseExtractorConfig v;
     const Config parts = c.sub("parts"), pae = c.sub("pae");
@@ -250,6 +254,12 @@ struct PhaseExtractorConfig {
       v.part_features.push_back(std::move(idx));
     }
     v.with_offset = c.at_bool("with_offset");
+    if (c.has("root_relative")) {
+      v.root_relative = c.at_ints("root_relative");
+      BPC_CHECK(v.root_relative.size() == 3, c.where(), ".root_relative: expected the root's 3 velocity features, got ",
+                v.root_relative.size());
+      for (auto i : v.root_relative) BPC_CHECK(i >= 0, c.where(), ".root_relative: negative feature index ", i);
+    }
     return v;
   }
 };

@@ -260,9 +260,15 @@ class PhaseExtractor {
     const auto& names = phase_parts();
     for (size_t p = 0; p < names.size(); ++p) {
       paes_.emplace_back(c.pae[p], w.scope("parts." + names[p] + "."));
+      const auto cin = static_cast<std::int64_t>(c.part_features[p].size());
       for (auto i : c.part_features[p]) max_feature_ = std::max(max_feature_, i);
-      max_cin_ = std::max<std::int64_t>(max_cin_, static_cast<std::int64_t>(c.part_features[p].size()));
+      max_cin_ = std::max<std::int64_t>(max_cin_, cin);
+      if (!c.root_relative.empty()) {
+        ref_scale_.push_back(w.take_vec("ref_scale_" + names[p], cin));
+        ref_offset_.push_back(w.take_vec("ref_offset_" + names[p], cin));
+      }
     }
+    for (auto i : c.root_relative) max_feature_ = std::max(max_feature_, i);
     detail::check_scope_used(w, "PhaseExtractor");
   }
 
@@ -294,6 +300,9 @@ class PhaseExtractor {
       for (std::int64_t r = 0; r < rows; ++r) {
         const std::int64_t src = std::clamp<std::int64_t>(r - half, 0, t_len - 1);
         for (std::int64_t c = 0; c < cin; ++c) pad(r, c) = features(src, idx[c]);
+        if (!c_.root_relative.empty())  // the joint's velocity relative to the root's (PhaseExtractorConfig)
+          for (std::int64_t c = 0; c < cin; ++c)
+            pad(r, c) = pad(r, c) - ref_scale_[p](c) * features(src, c_.root_relative[c % 3]) + ref_offset_[p](c);
       }
       ws.g[p].resize(n * (rows + n - 1), hid);
       ws.pre[p].resize(rows * n, hid);
@@ -359,6 +368,7 @@ class PhaseExtractor {
  private:
   PhaseExtractorConfig c_;
   std::vector<PeriodicAutoencoder> paes_;
+  std::vector<Vec> ref_scale_, ref_offset_;  ///< per part, root-relative input only (empty otherwise)
   std::int64_t max_feature_ = 0, max_cin_ = 0;
 };
 
