@@ -19,13 +19,13 @@ bpc_cli_test(authoring_jogs_is_known 0 "^generated 40 frames"
   "${_g}|--text|a person jogs|--frames|40|--out|${_ao}/jogs.bvh")
 bpc_cli_test(authoring_no_known_word 1 "bpc: error: text 'qwerty': no word is known to the model \\(unknown: qwerty\\)"
   "${_g}|--text|qwerty|--out|${_ao}/qwerty.bvh")
-bpc_cli_test(authoring_long 0 "generated 2000 frames \\(lcm, 1 step, seed 7, 13 windows, seam mismatch"
+bpc_cli_test(authoring_long 0 "generated 2000 frames \\(lcm, 1 step, seed 7, 12 windows, seam mismatch"
   "${_g}|--text|a person walks forward|--frames|2000|--seed|7|--out|${_ao}/long.bvh" -DEXISTS=${_ao}/long.bvh)
 bpc_cli_test(authoring_frames_limit 1 "n_frames 20001 is outside \\[1, 20000\\]"
   "${_g}|--text|a person walks|--frames|20001|--out|${_ao}/x.bvh")
-bpc_cli_test(authoring_overlap_too_long 1 "overlap_frames 120 is more than half a window \\(96 frames"
+bpc_cli_test(authoring_overlap_too_long 1 "overlap_frames 120 is more than half a window \\(98 frames"
   "${_g}|--text|a person walks|--frames|400|--overlap|120|--out|${_ao}/x.bvh")
-bpc_cli_test(authoring_timeline 0 "generated 260 frames .*segments at frames 0 104 160"
+bpc_cli_test(authoring_timeline 0 "generated 260 frames .*segments at frames 0 100 160"
   "${_g}|--timeline|0:walks forward%SEMI% 5s:waves with the right hand%SEMI% 8s:runs|--out|${_ao}/timeline.bvh"
   -DEXISTS=${_ao}/timeline.bvh)
 bpc_cli_test(authoring_timeline_frames 0 "generated 300 frames .*segments at frames 0 40"
@@ -40,7 +40,7 @@ bpc_cli_test(authoring_timeline_first 1 "timeline segment 0 \\(frame 40\\): the 
   "${_g}|--timeline|2s:walks|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_timeline_order 1 "timeline segment 2 \\(frame 60\\): starts before or with segment 1"
   "${_g}|--timeline|0:walks%SEMI% 5s:runs%SEMI% 3s:waves|--out|${_ao}/x.bvh")
-bpc_cli_test(authoring_timeline_short 1 "timeline segment 0 \\(frame 0\\) is 24 frames long .*shorter than the transition"
+bpc_cli_test(authoring_timeline_short 1 "timeline segment 0 \\(frame 0\\) is 20 frames long .*shorter than the transition"
   "${_g}|--timeline|0:walks%SEMI% 1s:runs|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_timeline_range 1 "timeline segment 1 \\(frame 200\\): start frame 200 is outside the motion \\[0, 100\\)"
   "${_g}|--timeline|0:walks%SEMI% 10s:runs|--frames|100|--out|${_ao}/x.bvh")
@@ -49,7 +49,7 @@ bpc_cli_test(authoring_timeline_unknown 1 "text 'qwerty': no word is known"
 bpc_cli_test(authoring_text_and_timeline 2 "give --text or --timeline, not both"
   "${_g}|--text|walks|--timeline|0:walks|--out|${_ao}/x.bvh")
 
-bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 104"
+bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 100"
   "${_g}|--text|a person walks forward and then waves|--out|${_ao}/then.bvh")
 bpc_cli_test(authoring_then_no_split 0 "^warning: unknown words ignored as <unk>: then\ngenerated 120 frames \\(lcm, 1 step, seed 0\\)"
   "${_g}|--text|a person walks forward and then waves|--no-split|--out|${_ao}/then1.bvh")
@@ -67,7 +67,7 @@ bpc_cli_test(authoring_prefix_is_out 1 "refusing to overwrite the input '.*joggi
 bpc_cli_test(authoring_prefix_timeline 0 "generated 300 frames .*segments at frames 0 200"
   "${_g}|--timeline|0:a person runs%SEMI% 200:a person waves with the right hand|--prefix|${_ao}/jogging.bvh|--frames|300|--out|${_ao}/continued_tl.bvh"
   -DUNCHANGED=${_ao}/jogging.bvh)
-bpc_cli_test(authoring_prefix_timeline_early 1 "timeline segment 1 \\(frame 130\\) starts its transition at frame 112 .*inside the prefix \\(120 frames\\)"
+bpc_cli_test(authoring_prefix_timeline_early 1 "timeline segment 1 \\(frame 130\\) starts its transition at frame 116 .*inside the prefix \\(120 frames\\)"
   "${_g}|--timeline|0:a person runs%SEMI% 130:waves|--prefix|${_ao}/jogging.bvh|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_prefix_then 0 "'then' splits the text into a timeline: 0:a person runs. 220:waves.*generated 320 frames"
   "${_g}|--text|a person runs and then waves|--prefix|${_ao}/jogging.bvh|--out|${_ao}/continued_then.bvh")
@@ -77,6 +77,6 @@ set_tests_properties(cli_authoring_prefix cli_authoring_prefix_too_long cli_auth
 
 if(BPC_PYTHON_OK)
   add_test(NAME long_motion_seams COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_SOURCE_DIR}/tools
-           ${BPC_PYTHON} -m bpc_ref.seams ${_ao}/long.bvh --window 192 --overlap 32 --max-ratio 1.5)
+           ${BPC_PYTHON} -m bpc_ref.seams ${_ao}/long.bvh --window 196 --overlap 32 --max-ratio 1.5)
   set_tests_properties(long_motion_seams PROPERTIES DEPENDS cli_authoring_long)
 endif()

@@ -220,7 +220,10 @@ TEST(KinematicEdit, ResponsesOnAKnownRhythm) {
 }
 
 // A long (windowed) motion: the edit keeps its 2,000 frames and the rotations outside the legs, and its measures
-// read a bounded window (an unbounded spectrum over every frame took minutes at the 20,000-frame limit).
+// read a bounded window (an unbounded spectrum over every frame took minutes at the 20,000-frame limit). The
+// measured slow-down is a median over 5 seeds: the model-free dominant frequency of one generated walk flips
+// between harmonics (an exact x0.5 retime read 0.27-1.60 over seeds 1-8 with this model, 0.43-1.98 with the
+// one before it), so a single seed tested the generated walk's regularity, not the edit.
 TEST(KinematicEdit, LongMotionKeepsItsLengthAndTheOtherJoints) {
   const Model& model = shipped();
   const skel::Skeleton& s = model.skeleton();
@@ -228,19 +231,28 @@ TEST(KinematicEdit, LongMotionKeepsItsLengthAndTheOtherJoints) {
   GenerateParams p;
   p.text = "a person walks forward";
   p.n_frames = 2000;
-  p.seed = 3;
-  const Motion before = ctx.generate(p);
-  std::vector<PartEditReport> rep;
-  const Motion after = edit_motion(ctx, before, edits({"legs.F*=0.5"}), &rep);
-  ASSERT_EQ(after.n_frames(), 2000);
-  ASSERT_EQ(rep.size(), 1u);
-  EXPECT_GT(rep[0].part_hz, 0.3);  // the walk steps
-  EXPECT_LT(rep[0].model_free, 0.8);  // slower steps in the analysed window
-  const auto& legs_l = s.part_joints.at("left_low");
-  const auto& legs_r = s.part_joints.at("right_low");
-  for (int j = 1; j < s.n_joints(); ++j) {
-    if (std::count(legs_l.begin(), legs_l.end(), j) || std::count(legs_r.begin(), legs_r.end(), j)) continue;
-    for (int t = 0; t < 2000; t += 97)
-      for (int c = 0; c < 4; ++c) ASSERT_EQ(after.rotations(t, 4 * j + c), before.rotations(t, 4 * j + c)) << j;
+  std::vector<double> hz, ratio;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    p.seed = seed;
+    const Motion before = ctx.generate(p);
+    std::vector<PartEditReport> rep;
+    const Motion after = edit_motion(ctx, before, edits({"legs.F*=0.5"}), &rep);
+    ASSERT_EQ(after.n_frames(), 2000);
+    ASSERT_EQ(rep.size(), 1u);
+    hz.push_back(rep[0].part_hz);
+    ratio.push_back(rep[0].model_free);
+    const auto& legs_l = s.part_joints.at("left_low");
+    const auto& legs_r = s.part_joints.at("right_low");
+    for (int j = 1; j < s.n_joints(); ++j) {
+      if (std::count(legs_l.begin(), legs_l.end(), j) || std::count(legs_r.begin(), legs_r.end(), j)) continue;
+      for (int t = 0; t < 2000; t += 97)
+        for (int c = 0; c < 4; ++c) ASSERT_EQ(after.rotations(t, 4 * j + c), before.rotations(t, 4 * j + c)) << j;
+    }
   }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  EXPECT_GT(median(hz), 0.3);     // the walks step
+  EXPECT_LT(median(ratio), 0.8);  // slower steps in the analysed window
 }

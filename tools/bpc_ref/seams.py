@@ -11,11 +11,12 @@ A seam is the overlap of two windows, [start, start + overlap). Its discontinuit
 lies inside one window (no seam): the seam's value should be no larger than those (its percentile among
 them is reported). Also: the root height per window (drift) and the largest foot speed change at seams.
 
-    PYTHONPATH=tools python3 -m bpc_ref.seams long.bvh --window 192 --overlap 32 [--json out.json]
+    PYTHONPATH=tools python3 -m bpc_ref.seams long.bvh --window 196 --overlap 32 [--json out.json]
     PYTHONPATH=tools python3 -m bpc_ref.seams tl.bvh --seams 88:32,148:32     (start:length of each blend)
 
 --window / --overlap reproduce Model::plan_windows for one text (windows of `window` frames starting every
-window - overlap frames); the shipped model's window is 192 frames (24 latent tokens of 8 frames).
+window - overlap frames); the shipped model's window is 196 frames (49 latent tokens of 4 frames; the
+8-frame-token models before it: 192).
 """
 import argparse
 import json
@@ -107,7 +108,7 @@ def measure(pos, names, seams, margin=2):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bvh")
-    ap.add_argument("--window", type=int, default=192, help="window frames (%(default)s)")
+    ap.add_argument("--window", type=int, default=196, help="window frames (%(default)s)")
     ap.add_argument("--overlap", type=int, default=32, help="overlap frames (%(default)s)")
     ap.add_argument("--seams", help="explicit blends start:length,start:length (a timeline's transitions)")
     ap.add_argument("--json", help="write every number here")
