@@ -32,7 +32,7 @@ class PhaseExtractor(torch.nn.Module):
     joint's own std: f[idx] - ref_scale * f[ref] + ref_offset in normalised features (buffers ref_scale_<part>,
     ref_offset_<part>, set from the dataset statistics by set_input_stats and saved with the weights). The plain
     velocities carry the whole body's travel and bounce, which swamps a part's own rhythm (a slowed leg reads as
-    the root's unchanged step bounce; docs/extractor_check.md)."""
+    the root's unchanged step bounce; docs/control_training.md, "Fifth round")."""
 
     def __init__(self, cfg):
         super().__init__()

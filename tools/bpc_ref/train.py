@@ -724,8 +724,9 @@ def stage_pae(args, cfg):
     st = Stage(args, "pae", {"extractor": ext}, opt, tc["steps"], warmup=100)
     n = cfg["phase"]["window"]
     half = n // 2
-    # Optional time-warp augmentation (train.pae.time_warp [lo, hi], time_warp_prob): without it the extractor's
-    # F hardly follows a slowed-down motion (docs/extractor_check.md), since the data's periodic motion sits near 1 Hz.
+    # Optional time-warp augmentation (train.pae.time_warp [lo, hi], time_warp_prob; off in configs/shipped.json):
+    # tried so that the extractor's F follows a slowed-down motion; it did not (docs/control_training.md, "Fifth
+    # round"), the option stays for experiments.
     warp, warp_prob = tc.get("time_warp"), tc.get("time_warp_prob", 0.5)
     if warp is not None and not (0 < warp[0] <= warp[1]):
         sys.exit("train.pae.time_warp must be [lo, hi] with 0 < lo <= hi, got %r" % (warp,))
