@@ -119,8 +119,10 @@ def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guida
     """The wave-return measure (module docstring) of the flow backbone: {"real": {...}, "t0=0.30": {...}, ...}."""
     from .evaluate_vae import WAVE_CUTOFF_HZ, WAVE_HAND, fast_motion
     from .features import recover_from_ric
+    from .schedule import flow_sample
+    from .skeleton import load_skeleton
     data = T.MotionData(cache, split)
-    joints = json.load(open(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json")))["joints"]
+    joints = load_skeleton().names
     mean, std = torch.from_numpy(data.mean).double(), torch.from_numpy(data.std).double()
     den = m.denoisers["flow"]
     g = m.meta["sampling"]["flow_guidance"] if guidance is None else guidance
@@ -144,15 +146,12 @@ def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guida
         emb = m.embed(data.captions[i][0])[None].to(m.dtype)
         eps = torch.randn(z0.shape, generator=gen).to(m.dtype)
         rows["real"].append(hand_motion(x[0], j))
+        zero = torch.zeros_like(emb)
         for t0 in levels:
             z = (1 - t0) * z0 + t0 * eps
-            steps = max(1, int(round(20 * t0))) if t0 > 0 else 0
-            for k in range(steps):
-                t, tn = t0 * (1 - k / steps), t0 * (1 - (k + 1) / steps)
-                tt = torch.tensor([1000.0 * t], dtype=m.dtype)
-                vc = den(z, tt, emb)
-                vu = den(z, tt, torch.zeros_like(emb))
-                z = z + (tn - t) * (vu + g * (vc - vu))
+            if t0 > 0:
+                z = flow_sample(lambda zz, t, c: den(zz, torch.tensor([1000.0 * t], dtype=m.dtype), emb if c else zero),
+                                z, num_steps=max(1, int(round(20 * t0))), guidance=g, t_start=t0)
             y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], x.shape[1])
             rows.setdefault("t0=%.2f" % t0, []).append(hand_motion(y[0], j))
     out = {}

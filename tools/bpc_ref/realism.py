@@ -234,10 +234,8 @@ def render_long(report, args):
             for name, pick in (("lowest", min), ("highest", max)):
                 lines.append("| %s | %s %s piece | %d | " % (content, sampler, name, len(d["pieces"])) +
                              " | ".join(f % pick(p[k] for p in per_piece) for k, _, f in COLS) + " |")
-            ratio = []
-            for k, _, _ in COLS:
-                a, b = med(flat, k), med(single, k)
-                ratio.append("%.2f" % (a / b) if np.isfinite(a) and np.isfinite(b) and abs(b) > 1e-9 else "-")
+            ratio = [long_ratio(d, k) for k, _, _ in COLS]
+            ratio = ["%.2f" % r if np.isfinite(r) else "-" for r in ratio]
             lines.append("| %s | %s long / 196 | | " % (content, sampler) + " | ".join(ratio) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
@@ -250,13 +248,12 @@ def long_summary(report):
     loco = {k: [] for k, _, _ in COLS}
     for content, by_sampler in report.items():
         for d in by_sampler.values():
-            flat = [r for p in d["pieces"] for r in p]
             for k, _, _ in COLS:
-                a, b = med(flat, k), med(d["single"], k)
-                if np.isfinite(a) and np.isfinite(b) and abs(b) > 1e-9:
-                    ratios[k].append(a / b)
+                r = long_ratio(d, k)
+                if np.isfinite(r):
+                    ratios[k].append(r)
                     if content in LOCOMOTION:
-                        loco[k].append(a / b)
+                        loco[k].append(r)
     lines = ["## Summary: long / single window", "",
              "| measure | median ratio | range | rows within 0.8-1.25 | locomotion rows: median, range |",
              "|---|---|---|---|---|"]
@@ -268,6 +265,13 @@ def long_summary(report):
             name, np.median(v), v.min(), v.max(), int(((v >= 0.8) & (v <= 1.25)).sum()), len(v),
             "%.2f, %.2f-%.2f" % (np.median(lv), lv.min(), lv.max()) if len(lv) else "-"))
     return lines + [""]
+
+
+def long_ratio(d, key):
+    """Median over the long motion's pieces / median over the single windows of one label x sampler (NaN when
+    either is undefined or the single windows' is 0)."""
+    a, b = med([r for p in d["pieces"] for r in p], key), med(d["single"], key)
+    return a / b if np.isfinite(a) and np.isfinite(b) and abs(b) > 1e-9 else float("nan")
 
 
 def med(rows, key):
