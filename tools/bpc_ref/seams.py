@@ -9,7 +9,9 @@ every joint's global position, and measures per frame t the velocity change
 A seam is the overlap of two windows, [start, start + overlap). Its discontinuity is the largest d_t within it
 (+-2 frames). The motion's own variation is the same statistic over every other span of that length that
 lies inside one window (no seam): the seam's value should be no larger than those (its percentile among
-them is reported). Also: the root height per window (drift) and the largest foot speed change at seams.
+them is reported). Also: the feet's movement about the hips in the blends against elsewhere (a cross-fade of
+two versions that disagree shrinks the movement, which the velocity measure does not see), the root height per
+window (drift) and the largest foot speed change at seams.
 
     PYTHONPATH=tools python3 -m bpc_ref.seams long.bvh --window 196 --overlap 32 [--json out.json]
     PYTHONPATH=tools python3 -m bpc_ref.seams tl.bvh --seams 88:32,148:32     (start:length of each blend)
@@ -93,6 +95,17 @@ def measure(pos, names, seams, margin=2):
     out["root_height"] = {"first_block": blocks[0], "last_block": blocks[-1],
                           "min_block": min(blocks), "max_block": max(blocks)}
     feet = [names.index(f) for f in FEET if f in names]
+    if feet and per and HIPS in names:
+        # Blending two versions of a movement that disagree (e.g. two step phases) shrinks it: the feet's
+        # movement about the hips (std over the blend) against the same over seam-free spans of that length.
+        rel = pos[:, feet] - pos[:, names.index(HIPS)][:, None]
+        amp = lambda a, b: float(rel[a:b].std(axis=0).mean())
+        blend = [amp(s, s + n) for s, n in seams if s + n <= T]
+        ov = max(n for _, n in seams)  # spans as long as a blend
+        free = [amp(a, a + ov) for a in range(0, T - ov, 4) if not in_seam[a:a + ov].any()]
+        if blend and free:
+            out["blend_amplitude"] = {"seams_mean": float(np.mean(blend)), "own_median": float(np.median(free)),
+                                      "ratio": float(np.mean(blend) / np.median(free))}
     if feet and per:
         fv = np.linalg.norm(np.diff(pos[:, feet], axis=0), axis=-1)  # [T-1, feet]
         fa = np.abs(np.diff(fv, axis=0)).max(axis=-1)                # [T-2]
@@ -134,6 +147,9 @@ def main(argv=None):
     rh = r["root_height"]
     print("hips height per 192-frame block: first %.3f m, last %.3f m, range %.3f .. %.3f m"
           % (rh["first_block"], rh["last_block"], rh["min_block"], rh["max_block"]))
+    if "blend_amplitude" in r:
+        print("feet's movement about the hips in the blends / elsewhere: %.2f (1 = not damped)"
+              % r["blend_amplitude"]["ratio"])
     if "feet" in r:
         f = r["feet"]
         print("foot speed change: seams max %.4f, elsewhere p95 %.4f max %.4f m/frame"

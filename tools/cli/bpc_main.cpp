@@ -93,7 +93,7 @@ const char* kGenerateUsage =
     "                     generated window by window, each window inpainted from the end of the previous one\n"
     "  --timeline TL      a text timeline instead of --text: 'TIME:TEXT; TIME:TEXT ...', TIME in frames (100)\n"
     "                     or seconds (5s), the first 0, increasing, e.g. '0:walks forward; 5s:waves with the\n"
-    "                     right hand; 8s:runs' (starts rounded to the model's latent token, e.g. 8 frames)\n"
+    "                     right hand; 8s:runs' (starts rounded to the model's latent token: 4 frames for the shipped model)\n"
     "  --overlap T        frames (or seconds: 1.6s) shared by consecutive windows of one text (default 32\n"
     "                     frames; whole latent tokens, at most half a window)\n"
     "  --transition T     length of a timeline's transitions, centred on each start (default 32 frames; an\n"
