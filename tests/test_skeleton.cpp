@@ -106,7 +106,7 @@ TEST(Skeleton, LoadsTheSharedDefinition) {
   EXPECT_EQ(s.layout.at("local_vel").start, 184);
   EXPECT_EQ(s.contact_joints.size(), 4u);
   EXPECT_EQ(s.bvh_source_root, "joint_Root");
-  // train.py part_feature_indices: local_vel of each part's joints
+  // bpc_ref.phase.part_feature_indices: local_vel of each part's joints
   std::vector<int> idx = s.part_feature_indices("right_up");
   ASSERT_EQ(idx.size(), 12u);
   EXPECT_EQ(idx[0], 184 + 3 * s.joint_index("Shoulder_R"));

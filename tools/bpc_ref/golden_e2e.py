@@ -33,7 +33,7 @@ import torch
 from .export import FORMAT_VERSION, save_npz, sha256
 from .golden import generator, randomize_, f32, f64
 from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet
-from .phase import PhaseExtractor, PARTS, apply_edits, manifold, parse_edit
+from .phase import PhaseExtractor, PARTS, apply_edits, manifold, parse_edit, part_feature_indices
 from .schedule import LCM_TIMESTEPS
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
@@ -50,13 +50,6 @@ DEN = {"d_model": 16, "n_heads": 2, "ff_size": 16, "n_layers": 3, "time_dim": 16
 PHASE_ENC = {"phase_dim": 20, "channels": [8, 8], "kernel": 3, "n_latent": N_LATENT, "latent_dim": LATENT_DIM}
 SAMPLING = {"ddim_steps": 4, "ddim_guidance": 2.5, "lcm_steps": 1, "lcm_guidance": 7.5, "flow_steps": 4,
             "flow_guidance": 2.0, "control_strength": 1.0}
-
-
-def part_feature_indices(skel):
-    groups = {g["name"]: g for g in skel["feature_groups"]}
-    start = groups["local_vel"]["start"]
-    joints = skel["joints"]
-    return {p: [start + 3 * joints.index(j) + c for j in skel["body_parts"][p] for c in range(3)] for p in PARTS}
 
 
 def build_model(out):

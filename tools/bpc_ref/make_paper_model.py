@@ -29,7 +29,7 @@ from .export import FORMAT_VERSION, save_npz, sha256
 from .models import MotionVAE, TextEncoder, Denoiser, PhaseControlNet
 from .phase import PhaseExtractor
 from .schedule import LCM_TIMESTEPS
-from .train import part_feature_indices
+from .phase import part_feature_indices
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 

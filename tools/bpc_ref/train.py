@@ -23,7 +23,7 @@ import torch.nn.functional as F
 
 from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, latent_tokens
 from .nn import timestep_sinusoid
-from .phase import PhaseExtractor, PARTS, manifold
+from .phase import PhaseExtractor, PARTS, manifold, part_feature_indices
 from .schedule import DDPMSchedule, lcm_boundary
 from .skeleton import load_skeleton
 
@@ -87,14 +87,6 @@ def encode_texts(vocab, texts, max_words):
         ids[i, : len(tok)] = torch.tensor(tok)
         mask[i, : len(tok)] = True
     return ids, mask
-
-
-def part_feature_indices(skel_json):
-    """Feature indices of each body part's root-frame joint velocities (the phase extractor's input)."""
-    groups = {g["name"]: g for g in skel_json["feature_groups"]}
-    start = groups["local_vel"]["start"]
-    joints = skel_json["joints"]
-    return {p: [start + 3 * joints.index(j) + c for j in skel_json["body_parts"][p] for c in range(3)] for p in PARTS}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -661,6 +653,7 @@ def stage_flow(args, cfg):
     init_positions_(flow, tc)
     opt = adamw(flow.parameters(), tc["lr"])
     st = Stage(args, "flow", {"flow": flow}, opt, tc["steps"], warmup=300)
+    diff_weight = float(tc.get("diff_weight", 0.0))
     rng = random.Random(5 + st.step)
     torch.manual_seed(5 + st.step)
     flow.train()
@@ -672,13 +665,29 @@ def stage_flow(args, cfg):
         t = torch.rand(len(idx))
         noise = torch.randn_like(z0)
         zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
-        loss = masked_mse(flow(zt, 1000 * t, emb, tmask=tmask), noise - z0, tmask)
+        v = flow(zt, 1000 * t, emb, tmask=tmask)
+        loss_v = masked_mse(v, noise - z0, tmask)
+        loss = loss_v
+        logs = {"loss": loss_v.item()}
+        if diff_weight > 0:
+            loss_d = token_difference_loss(zt - t[:, None, None] * v, z0, tmask)
+            loss = loss + diff_weight * loss_d
+            logs["diff"] = loss_d.item()
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(flow.parameters(), 1.0)
         opt.step()
-        st.tick({"loss": loss.item()})
+        st.tick(logs)
     st.save(final=st.done())
+
+
+def token_difference_loss(x0_hat, z0, tmask):
+    """MSE of the clean-latent prediction's token-to-token differences against the real latent's, over pairs of
+    valid tokens (train.flow.diff_weight). Its minimiser is the same conditional mean as the velocity loss's; it
+    weights the fast (token-to-token) part of the error, where the backbone loses a wave (backbone_check --waves)."""
+    m = (tmask[:, 1:] & tmask[:, :-1])[..., None].to(x0_hat.dtype)
+    d = (x0_hat[:, 1:] - x0_hat[:, :-1]) - (z0[:, 1:] - z0[:, :-1])
+    return ((d ** 2) * m).sum() / (m.sum() * x0_hat.shape[-1]).clamp(min=1.0)
 
 
 def phase_cfg(cfg):
