@@ -795,16 +795,16 @@ double best_ms(F&& f, int reps) {
 // and prints the time of one forward (best of a few; no assertion on time).
 TEST(Models, ShippedSizeTimings) {
   const nlohmann::json vae_cfg = {{"nfeats", 257}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
-                                  {"n_layers", 5}, {"n_latent", 16}, {"latent_dim", 16}, {"max_frames", 196},
-                                  {"time_aligned", true}};
+                                  {"n_layers", 5}, {"n_latent", 49}, {"latent_dim", 16}, {"max_frames", 196},
+                                  {"time_aligned", true}, {"frames_per_token", 4}};
   const nlohmann::json text_cfg = {{"vocab_size", 600}, {"d_model", 64}, {"n_heads", 4}, {"ff_size", 128},
                                    {"n_layers", 3}, {"max_words", 24}, {"text_dim", 64}};
-  nlohmann::json den_cfg = {{"n_latent", 16}, {"latent_dim", 16}, {"d_model", 96}, {"n_heads", 4},
+  nlohmann::json den_cfg = {{"n_latent", 49}, {"latent_dim", 16}, {"d_model", 96}, {"n_heads", 4},
                             {"ff_size", 192}, {"n_layers", 9}, {"text_dim", 64}, {"time_dim", 96},
                             {"guidance_dim", 96}};
   const nlohmann::json cn_cfg = {{"denoiser", den_cfg}, {"cond_hidden", 96},
                                  {"phase_encoder", {{"phase_dim", 20}, {"channels", {64, 64}}, {"kernel", 3},
-                                                    {"n_latent", 16}, {"latent_dim", 16}}}};
+                                                    {"n_latent", 49}, {"latent_dim", 16}}}};
   nlohmann::json parts;
   const int sizes[5] = {12, 12, 12, 12, 15};
   int at = 193;
