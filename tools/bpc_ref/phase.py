@@ -13,13 +13,21 @@ from .models import PeriodicAutoencoder, centred_windows
 PARTS = ["left_up", "right_up", "left_low", "right_low", "trunk"]
 
 
+def _local_vel_start(skel_json):
+    return {g["name"]: g for g in skel_json["feature_groups"]}["local_vel"]["start"]
+
+
 def part_feature_indices(skel_json):
     """Feature indices of each body part's root-frame joint velocities (the phase extractor's input), from the
     skeleton description (data/skeleton.json: feature_groups, joints, body_parts)."""
-    groups = {g["name"]: g for g in skel_json["feature_groups"]}
-    start = groups["local_vel"]["start"]
-    joints = skel_json["joints"]
+    start, joints = _local_vel_start(skel_json), skel_json["joints"]
     return {p: [start + 3 * joints.index(j) + c for j in skel_json["body_parts"][p] for c in range(3)] for p in PARTS}
+
+
+def root_velocity_indices(skel_json):
+    """The root joint's (joint 0, Hips) three velocity features: the reference of the root-relative input."""
+    start = _local_vel_start(skel_json)
+    return [start + c for c in range(3)]
 
 
 ALIASES = {"left_arm": ["left_up"], "right_arm": ["right_up"], "left_leg": ["left_low"], "right_leg": ["right_low"],

@@ -23,7 +23,7 @@ import torch.nn.functional as F
 
 from .models import MotionVAE, TextEncoder, Vocabulary, Denoiser, PhaseControlNet, latent_tokens
 from .nn import timestep_sinusoid
-from .phase import PhaseExtractor, PARTS, manifold, part_feature_indices
+from .phase import PhaseExtractor, PARTS, manifold, part_feature_indices, root_velocity_indices
 from .schedule import DDPMSchedule, lcm_boundary
 from .skeleton import load_skeleton
 
@@ -700,8 +700,7 @@ def phase_cfg(cfg):
     if inp not in ("velocity", "root_relative"):
         sys.exit("phase.input must be 'velocity' or 'root_relative', got %r" % inp)
     if inp == "root_relative":
-        start = {g["name"]: g for g in skel["feature_groups"]}["local_vel"]["start"]
-        out["root_relative"] = [start + c for c in range(3)]  # joint 0 (Hips)
+        out["root_relative"] = root_velocity_indices(skel)
     return out
 
 
