@@ -414,6 +414,64 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
   EXPECT_THROW(foot_lock(m, s, std::vector<bool>(7, true)), Error);
 }
 
+namespace {
+// The feet of `m` as its rotations pose them from its root positions (what BVH and glTF show).
+std::vector<glm::dvec3> posed_feet_x(const Motion& m, const Skeleton& s, int joint) {
+  std::vector<glm::dvec3> root(m.n_frames);
+  for (int t = 0; t < m.n_frames; ++t) root[t] = m.pos(t, 0);
+  const std::vector<glm::dvec3> p = fk(s.parents, root, m.rotations, m.offsets);
+  std::vector<glm::dvec3> out;
+  for (int t = 0; t < m.n_frames; ++t) out.push_back(p[static_cast<size_t>(t) * s.n_joints() + joint]);
+  return out;
+}
+}  // namespace
+
+TEST(FootLock, PinsTheFeetTheRotationsPose) {
+  // A generated motion's feature positions and its rotations disagree a little; the BVH shows the rotations.
+  // Here the feature positions of the feet stand still while the body (and so the posed feet) glides: the lock
+  // must pin the posed feet.
+  const Skeleton& s = skeleton();
+  std::vector<bool> contacts;
+  Motion m = gliding_motion(s, 30, contacts);
+  for (int k : s.contact_joints)
+    for (int t = 0; t < 30; ++t) m.pos(t, k).x = m.pos(0, k).x;
+  foot_lock(m, s, contacts);
+  const std::vector<glm::dvec3> foot_l = posed_feet_x(m, s, s.contact_joints[0]);
+  // (frames 0-1: the +-1 frame smoothing of the correction at the motion's start)
+  for (int t = 3; t < 12; ++t) EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;
+  EXPECT_LT(m.pos(20, 0).x, 0.02 * 20 - 0.1);  // the root was held back
+}
+
+TEST(FootLock, TheFootPlantedFirstHoldsTheBody) {
+  // The right leg swings forward relative to the hips while both feet are flagged (frames 10-14): the left
+  // foot, planted since frame 0, keeps the body where it is (it does not slide by half the disagreement), and
+  // when it lifts the right foot stays where it stood.
+  const Skeleton& s = skeleton();
+  std::vector<bool> contacts;
+  Motion m = gliding_motion(s, 30, contacts);
+  const int upper_r = s.joint_index("UpperLeg_R");
+  for (int t = 0; t < 30; ++t) {
+    const double a = 0.02 * t;  // radians about x: the right foot moves along z relative to the hips
+    m.rot(t, upper_r) = glm::dmat3(1, 0, 0, 0, std::cos(a), std::sin(a), 0, -std::sin(a), std::cos(a));
+  }
+  std::vector<glm::dvec3> root(30);
+  for (int t = 0; t < 30; ++t) root[t] = m.pos(t, 0);
+  m.positions = fk(s.parents, root, m.rotations, m.offsets);
+  foot_lock(m, s, contacts);
+  const std::vector<glm::dvec3> foot_l = posed_feet_x(m, s, s.contact_joints[0]);
+  const std::vector<glm::dvec3> foot_r = posed_feet_x(m, s, s.contact_joints[2]);
+  // (away from the +-1 frame smoothing at the start and at the hand-over, frame 15)
+  for (int t = 3; t < 14; ++t) {
+    EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;
+    EXPECT_NEAR(foot_l[t].z, foot_l[2].z, 1e-9) << "frame " << t;
+  }
+  for (int t = 17; t < 28; ++t) {  // to 0.1 mm: the smoothing of a correction that follows a swing's curve
+    EXPECT_NEAR(foot_r[t].x, foot_r[16].x, 1e-4) << "frame " << t;
+    EXPECT_NEAR(foot_r[t].z, foot_r[16].z, 1e-4) << "frame " << t;
+  }
+  EXPECT_LT(glm::length(foot_r[15] - foot_r[14]), 0.01);  // the hand-over does not make the foot jump
+}
+
 TEST(FootLock, LiftsFeetOutOfTheFloor) {
   const Skeleton& s = skeleton();
   std::vector<bool> contacts;
