@@ -155,16 +155,21 @@ class IdentityLossTests(unittest.TestCase):
             z_free = co * (z_t - (1 - a).sqrt() * eps) / a.sqrt() + cs * z_t
         pool = {"z_T": list(z_t), "emb": list(emb), "z_free": list(z_free),
                 "p_free": [torch.randn(40, 20) for _ in range(k)], "p_edit": [torch.randn(40, 20) for _ in range(k)],
-                "delta": [0.1 * torch.randn(4, 8) for _ in range(k)]}
+                "delta": [0.1 * torch.randn(4, 8) for _ in range(k)],
+                "f_delta": [0.1 * torch.randn(40, 20) for _ in range(k)]}
         with torch.no_grad():
-            l_id, l_pair = own_edit_loss(cn, den, pool, list(range(k)), sched, 3.0)
+            l_id, l_pair, l_feat = own_edit_loss(cn, den, pool, list(range(k)), sched, 3.0)
+            self.assertEqual(l_feat.item(), 0.0)  # no decoder given: no feature term
+            _, _, l_feat = own_edit_loss(cn, den, pool, list(range(k)), sched, 3.0, lat=lat)
         self.assertLess(l_id.item(), 1e-10)
         self.assertAlmostEqual(l_pair.item(), 1.0, places=5)
+        self.assertAlmostEqual(l_feat.item(), 1.0, places=5)  # the decoded motions do not differ either
         perturb_projections(cn)
         with torch.no_grad():
-            l_id, l_pair = own_edit_loss(cn, den, pool, list(range(k)), sched, 3.0)
+            l_id, l_pair, l_feat = own_edit_loss(cn, den, pool, list(range(k)), sched, 3.0, lat=lat)
         self.assertGreater(l_id.item(), 1e-6)
         self.assertNotAlmostEqual(l_pair.item(), 1.0, places=3)
+        self.assertNotAlmostEqual(l_feat.item(), 1.0, places=3)
 
 
 class LengthKeepingShiftTests(unittest.TestCase):

@@ -932,9 +932,13 @@ def stage_control(args, cfg, backbone_kind):
             torch.save(pool, path)
             print("[%s] generated edit pool: %d items, %.0f s" % (name, len(pool["z_T"]), time.time() - t_pool),
                   flush=True)
+        # batches share a length (token by token comparison) and, with `own_batch_by_kind`, an edit kind: the
+        # pair terms' floor (a quarter of the batch's mean change) would otherwise let the large changes of F
+        # and S edits swamp the small ones of A edits
         by_len = {}
         for i, p in enumerate(pool["p_free"]):
-            by_len.setdefault(p.shape[0], []).append(i)
+            key = (p.shape[0], pool["edit"][i][1]) if tc.get("own_batch_by_kind") else p.shape[0]
+            by_len.setdefault(key, []).append(i)
     probe = None
     if getattr(args, "probe_every", 0):
         from .control_probe import RunGenerator, run_probe
@@ -994,19 +998,21 @@ def stage_control(args, cfg, backbone_kind):
                        identity_loss_flow(cn, backbone, lat, ext, embs, lengths, tc["ident_batch"], with_b, rng,
                                           cfg["sampling"]["flow_steps"], cfg["sampling"]["flow_guidance"]))
             loss = loss + tc.get("lambda_ident", 1.0) * l_ident
-        l_own_id, l_own_pair = torch.zeros(()), torch.zeros(())
+        l_own_id, l_own_pair, l_own_feat = torch.zeros(()), torch.zeros(()), torch.zeros(())
         if pool is not None:
             bucket = by_len[rng.choice(sorted(by_len))]
             ids = [bucket[rng.randrange(len(bucket))] for _ in range(tc.get("own_batch", 8))]
-            l_own_id, l_own_pair = own_edit_loss(cn, backbone, pool, ids, sched, w_default)
-            loss = loss + tc.get("lambda_own_ident", 1.0) * l_own_id + tc.get("lambda_own_pair", 1.0) * l_own_pair
+            l_own_id, l_own_pair, l_own_feat = own_edit_loss(cn, backbone, pool, ids, sched, w_default,
+                                                             lat=lat if tc.get("lambda_own_feat", 0) else None)
+            loss = (loss + tc.get("lambda_own_ident", 1.0) * l_own_id + tc.get("lambda_own_pair", 1.0) * l_own_pair +
+                    tc.get("lambda_own_feat", 0.0) * l_own_feat)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(cn.parameters(), 1.0)
         opt.step()
         st.tick({"loss": loss.item(), "dm": l_dm.item(), "phase": l_phase.item(), "amp": l_amp.item(),
                  "pair": l_pair.item(), "ident": l_ident.item(), "own_id": l_own_id.item(),
-                 "own_pair": l_own_pair.item()}, every=25)
+                 "own_pair": l_own_pair.item(), "own_feat": l_own_feat.item()}, every=25)
         if probe and st.step % args.probe_every == 0:
             cn.eval()
             probe[0].cn = cn
@@ -1098,7 +1104,7 @@ def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_
     skel = load_skeleton()
     rng = random.Random(seed)
     g = torch.Generator().manual_seed(seed)
-    out = {k: [] for k in ("z_T", "emb", "z_free", "p_free", "p_edit", "delta", "edit")}
+    out = {k: [] for k in ("z_T", "emb", "z_free", "p_free", "p_edit", "delta", "f_delta", "edit")}
     tries = 0
     while len(out["z_T"]) < n_items and tries < 4 * n_items:
         tries += 1
@@ -1132,9 +1138,12 @@ def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_
         with torch.no_grad():
             mu, _, _ = encode_all(lat.vae, [norm(edited), norm(same)])
         delta = (mu[0, :n] - mu[1, :n]) / lat.std[:n]
+        # the same change in normalised features, for the loss through the decoder (no encoder in the way)
+        f_delta = norm(edited) - norm(same)
         e = {"part": group, "kind": kind, "value": value, "channel": None, "start": None, "end": None, "blend": 0}
         out["z_T"].append(z_t[0]); out["emb"].append(emb[0]); out["z_free"].append(z_free[0])
         out["p_free"].append(manifold(params, with_b).float()); out["delta"].append(delta)
+        out["f_delta"].append(f_delta)
         out["p_edit"].append(manifold(apply_edits(params, [e], with_b), with_b).float())
         out["edit"].append((group, kind, value))
         if log and len(out["z_T"]) % 250 == 0:
@@ -1142,11 +1151,15 @@ def generated_edit_pool(backbone, lat, ext, embs, data, n_items, sched, w, with_
     return out
 
 
-def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799):
-    """On pool items (generated_edit_pool, same length within the batch): (identity, pair) losses at the 1-step
-    LCM time. identity = MSE(controlled prediction with the motion's own phase, z_free); pair = as
+def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799, lat=None):
+    """On pool items (generated_edit_pool, same length within the batch): (identity, pair, feature pair) losses
+    at the 1-step LCM time. identity = MSE(controlled prediction with the motion's own phase, z_free); pair = as
     paired_edit_loss, |d_pred - delta|^2 / |delta|^2 (floored at a quarter of the batch mean), d_pred = the
-    prediction with the edited phase minus that with the own phase, from the same z_T."""
+    prediction with the edited phase minus that with the own phase, from the same z_T. feature pair (when `lat`
+    is given): the same relative error after the frozen VAE decoder, decode(edited) - decode(own) against the
+    joint-space edit's change of the normalised features (f_delta). The latent target `delta` comes through the
+    VAE encoder, which maps an amplitude-edited motion close to the unedited one (docs/control_training.md,
+    finding 8); through the decoder the ControlNet may reach any latent that decodes to the edited motion."""
     k = len(ids)
     st = lambda key: torch.stack([pool[key][i] for i in ids])
     z_t, emb, z_free, delta = st("z_T"), st("emb"), st("z_free"), st("delta")
@@ -1160,9 +1173,13 @@ def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799):
                       sched, t_id)
     l_id = ((z_hat[k:] - z_free) ** 2).mean()
     d_pred = z_hat[:k] - z_hat[k:]
-    err = ((d_pred - delta) ** 2).sum((1, 2))
-    size = (delta ** 2).sum((1, 2))
-    return l_id, (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
+    rel = lambda d, target: (((d - target) ** 2).sum((1, 2)) /
+                             torch.maximum((target ** 2).sum((1, 2)), 0.25 * (target ** 2).sum((1, 2)).mean()).clamp(min=1e-8)).mean()
+    l_pair = rel(d_pred, delta)
+    if lat is None:
+        return l_id, l_pair, torch.zeros(())
+    x = lat.decode(z_hat, n_frames)
+    return l_id, l_pair, rel(x[:k] - x[k:], st("f_delta"))
 
 
 def identity_loss_flow(cn, backbone, lat, ext, embs, lengths, k, with_b, rng, steps, guidance):
