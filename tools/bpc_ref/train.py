@@ -1173,13 +1173,24 @@ def own_edit_loss(cn, backbone, pool, ids, sched, w, t_id=799, lat=None):
                       sched, t_id)
     l_id = ((z_hat[k:] - z_free) ** 2).mean()
     d_pred = z_hat[:k] - z_hat[k:]
-    rel = lambda d, target: (((d - target) ** 2).sum((1, 2)) /
-                             torch.maximum((target ** 2).sum((1, 2)), 0.25 * (target ** 2).sum((1, 2)).mean()).clamp(min=1e-8)).mean()
-    l_pair = rel(d_pred, delta)
+    l_pair = relative_change_error(d_pred, delta)
     if lat is None:
         return l_id, l_pair, torch.zeros(())
+    if "f_delta" not in pool:
+        raise ValueError("the generated edit pool has no feature changes (f_delta): it was made before "
+                         "lambda_own_feat existed; delete RUN/generated_pool_lcm.pt to rebuild it")
     x = lat.decode(z_hat, n_frames)
-    return l_id, l_pair, rel(x[:k] - x[k:], st("f_delta"))
+    return l_id, l_pair, relative_change_error(x[:k] - x[k:], st("f_delta"))
+
+
+def relative_change_error(pred, target, mask=None):
+    """Mean over the batch of |pred - target|^2 / |target|^2 per item (sums over the last two axes, `mask`
+    weighting them), the denominator floored at a quarter of the batch mean so that a small change does not
+    dominate. 1 for a prediction that does not change at all."""
+    m = 1.0 if mask is None else mask
+    err = (m * (pred - target) ** 2).sum((1, 2))
+    size = (m * target ** 2).sum((1, 2))
+    return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
 
 
 def identity_loss_flow(cn, backbone, lat, ext, embs, lengths, k, with_b, rng, steps, guidance):
@@ -1248,9 +1259,8 @@ def paired_edit_loss(cn, backbone, kind, lat, mu, tmask_all, refs, embs, src, pa
         d_x0 = -t[:, None, None] * (v[:p] - v[p:])
     m = tmask[..., None].to(d_x0.dtype)
     d_true = z_e - z_o
-    err = (m * (d_x0 - d_true) ** 2).sum((1, 2))
-    size = (m * d_true ** 2).sum((1, 2))
-    return (err / torch.maximum(size, 0.25 * size.mean()).clamp(min=1e-8)).mean()
+    return relative_change_error(d_x0, d_true, m)
+
 
 STAGES = {"augment": augmented_raw, "vae": stage_vae, "vae-decoder": stage_vae_decoder,
           "vae-augmented": lambda a, c: stage_vae_decoder(a, c, whole=True), "pae": stage_pae, "text": stage_text, "denoiser": stage_denoiser, "lcm": stage_lcm, "flow": stage_flow,

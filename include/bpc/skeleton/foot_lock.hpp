@@ -28,14 +28,15 @@ namespace skel {
 
 /// Settings of foot_lock (the defaults are what the pipeline uses).
 struct FootLockOptions {
-  double max_contact_height = 0.08;  ///< a contact flag counts only with the foot joint this close to the floor (m)
+  double max_contact_height = 0.08;  ///< a contact flag counts only with the foot's lowest contact joint this close to the floor (m)
   int smooth_frames = 1;             ///< half-width of the moving average applied to the correction (frames)
   bool floor = true;                 ///< lift the body where the lowest foot joint is below y = 0
 };
 
 /// Pins contact feet (see the file comment). `contacts` [T * n_contact] as foot_contacts(features) for the
 /// skeleton's contact joints (Foot_L, Toes_L, Foot_R, Toes_R: the first two are the left foot, the last two
-/// the right). Changes m.positions only (every joint of a frame by the same offset). Throws bpc::Error when
+/// the right). The feet are posed from m.rotations, m.offsets and the root's m.positions (as features_to_motion
+/// gives them). Changes m.positions only (every joint of a frame by the same offset). Throws bpc::Error when
 /// the sizes do not match.
 inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& contacts,
                       const FootLockOptions& opt = FootLockOptions()) {
@@ -85,8 +86,8 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
     }
     // The foot planted first holds the body (both planted: the mean of two pins let both slide by half the
     // generated legs' disagreement). When it lifts, the other foot takes over where it stood the frame
-    // before, so the foot does not jump; a foot that lands is pinned where the correction puts it, so a landing never
-    // moves the body.
+    // before, so the foot does not jump; a foot that lands is pinned where the correction puts it, so a
+    // landing never moves the body.
     int h = -1;
     if (anchor_joint[0] >= 0 && anchor_joint[1] >= 0)
       h = landed[0] <= landed[1] ? 0 : 1;
