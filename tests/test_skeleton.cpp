@@ -415,11 +415,9 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
 }
 
 namespace {
-// The feet of `m` as its rotations pose them from its root positions (what BVH and glTF show).
-std::vector<glm::dvec3> posed_feet_x(const Motion& m, const Skeleton& s, int joint) {
-  std::vector<glm::dvec3> root(m.n_frames);
-  for (int t = 0; t < m.n_frames; ++t) root[t] = m.pos(t, 0);
-  const std::vector<glm::dvec3> p = fk(s.parents, root, m.rotations, m.offsets);
+// Joint `joint` of `m` per frame as its rotations pose it from its root positions (what BVH and glTF show).
+std::vector<glm::dvec3> posed_joint(const Motion& m, const Skeleton& s, int joint) {
+  const std::vector<glm::dvec3> p = fk_positions(m, s);
   std::vector<glm::dvec3> out;
   for (int t = 0; t < m.n_frames; ++t) out.push_back(p[static_cast<size_t>(t) * s.n_joints() + joint]);
   return out;
@@ -436,7 +434,7 @@ TEST(FootLock, PinsTheFeetTheRotationsPose) {
   for (int k : s.contact_joints)
     for (int t = 0; t < 30; ++t) m.pos(t, k).x = m.pos(0, k).x;
   foot_lock(m, s, contacts);
-  const std::vector<glm::dvec3> foot_l = posed_feet_x(m, s, s.contact_joints[0]);
+  const std::vector<glm::dvec3> foot_l = posed_joint(m, s, s.contact_joints[0]);
   // (frames 0-1: the +-1 frame smoothing of the correction at the motion's start)
   for (int t = 3; t < 12; ++t) EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;
   EXPECT_LT(m.pos(20, 0).x, 0.02 * 20 - 0.1);  // the root was held back
@@ -454,12 +452,10 @@ TEST(FootLock, TheFootPlantedFirstHoldsTheBody) {
     const double a = 0.02 * t;  // radians about x: the right foot moves along z relative to the hips
     m.rot(t, upper_r) = glm::dmat3(1, 0, 0, 0, std::cos(a), std::sin(a), 0, -std::sin(a), std::cos(a));
   }
-  std::vector<glm::dvec3> root(30);
-  for (int t = 0; t < 30; ++t) root[t] = m.pos(t, 0);
-  m.positions = fk(s.parents, root, m.rotations, m.offsets);
+  fk_in_place(m, s);
   foot_lock(m, s, contacts);
-  const std::vector<glm::dvec3> foot_l = posed_feet_x(m, s, s.contact_joints[0]);
-  const std::vector<glm::dvec3> foot_r = posed_feet_x(m, s, s.contact_joints[2]);
+  const std::vector<glm::dvec3> foot_l = posed_joint(m, s, s.contact_joints[0]);
+  const std::vector<glm::dvec3> foot_r = posed_joint(m, s, s.contact_joints[2]);
   // (away from the +-1 frame smoothing at the start and at the hand-over, frame 15)
   for (int t = 3; t < 14; ++t) {
     EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;

@@ -102,12 +102,15 @@ inline std::vector<glm::dvec3> fk(const std::vector<int>& parents, const std::ve
   return pos;
 }
 
-/// Recomputes m.positions by FK from its root positions (joint 0), rotations and offsets.
-inline void fk_in_place(Motion& m, const Skeleton& s) {
+/// The positions [T * J] that FK gives from m's root positions (joint 0), rotations and offsets.
+inline std::vector<glm::dvec3> fk_positions(const Motion& m, const Skeleton& s) {
   std::vector<glm::dvec3> root(m.n_frames);
   for (int t = 0; t < m.n_frames; ++t) root[t] = m.pos(t, 0);
-  m.positions = fk(s.parents, root, m.rotations, m.offsets);
+  return fk(s.parents, root, m.rotations, m.offsets);
 }
+
+/// Recomputes m.positions by FK from its root positions (joint 0), rotations and offsets.
+inline void fk_in_place(Motion& m, const Skeleton& s) { m.positions = fk_positions(m, s); }
 
 /// Canonicalisation (features.canonicalize): lowest contact-joint y over the clip -> 0, frame-0 root xz ->
 /// origin, frame-0 heading -> +Z (positions and the global Hips rotation turned by Ry(-psi0)). In place.

@@ -54,9 +54,7 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
   BPC_CHECK(static_cast<int>(m.rotations.size()) == T * J && static_cast<int>(m.offsets.size()) == J,
             "foot_lock: motion has ", m.rotations.size(), " rotations and ", m.offsets.size(), " offsets for ", T,
             " x ", J);
-  std::vector<glm::dvec3> root(static_cast<size_t>(T));
-  for (int t = 0; t < T; ++t) root[t] = m.pos(t, 0);
-  const std::vector<glm::dvec3> posed = fk(s.parents, root, m.rotations, m.offsets);
+  const std::vector<glm::dvec3> posed = fk_positions(m, s);
   auto posed_at = [&](int t, int j) -> const glm::dvec3& { return posed[static_cast<size_t>(t) * J + j]; };
   // per side: in contact at t (a flagged contact joint, with the foot's lowest joint near the floor: the ankle
   // stands ~8 cm above it while the toes are down), and the horizontal position of its first flagged joint
