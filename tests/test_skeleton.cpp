@@ -388,7 +388,9 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
   std::vector<bool> contacts;
   Motion m = gliding_motion(s, 30, contacts);
   const Motion before = m;
-  foot_lock(m, s, contacts);
+  FootLockOptions root_only;  // stage 1 alone (the legs' IK: the tests below)
+  root_only.leg_ik = false;
+  foot_lock(m, s, contacts, root_only);
   const int foot_l = s.contact_joints[0];
   // away from the smoothing window's edges the planted left foot stays where it was at frame 0 ...
   for (int t = 3; t < 12; ++t) EXPECT_NEAR(m.pos(t, foot_l).x, before.pos(0, foot_l).x, 1e-9) << "frame " << t;
@@ -406,11 +408,13 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
   Motion free = before;
   foot_lock(free, s, std::vector<bool>(contacts.size(), false));
   EXPECT_EQ(free.positions, before.positions);
+  EXPECT_EQ(free.rotations, before.rotations);
   Motion high = before;
   for (auto& p : high.positions) p.y += 0.5;
   const Motion high_before = high;
   foot_lock(high, s, contacts);
   EXPECT_EQ(high.positions, high_before.positions);
+  EXPECT_EQ(high.rotations, high_before.rotations);
   EXPECT_THROW(foot_lock(m, s, std::vector<bool>(7, true)), Error);
 }
 
@@ -435,7 +439,7 @@ TEST(FootLock, PinsTheFeetTheRotationsPose) {
     for (int t = 0; t < 30; ++t) m.pos(t, k).x = m.pos(0, k).x;
   foot_lock(m, s, contacts);
   const std::vector<glm::dvec3> foot_l = posed_joint(m, s, s.contact_joints[0]);
-  // (frames 0-1: the +-1 frame smoothing of the correction at the motion's start)
+  // (frames 0-1: the smoothing of the correction at the motion's start)
   for (int t = 3; t < 12; ++t) EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;
   EXPECT_LT(m.pos(20, 0).x, 0.02 * 20 - 0.1);  // the root was held back
 }
@@ -456,16 +460,151 @@ TEST(FootLock, TheFootPlantedFirstHoldsTheBody) {
   foot_lock(m, s, contacts);
   const std::vector<glm::dvec3> foot_l = posed_joint(m, s, s.contact_joints[0]);
   const std::vector<glm::dvec3> foot_r = posed_joint(m, s, s.contact_joints[2]);
-  // (away from the +-1 frame smoothing at the start and at the hand-over, frame 15)
+  // (to 10 um near the hand-over, frame 15: stage 1's +-2 frame smoothing leaves a residual there that the
+  // legs' IK takes up, and these straight legs can only swing, not lengthen)
   for (int t = 3; t < 14; ++t) {
-    EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-9) << "frame " << t;
-    EXPECT_NEAR(foot_l[t].z, foot_l[2].z, 1e-9) << "frame " << t;
+    EXPECT_NEAR(foot_l[t].x, foot_l[2].x, 1e-5) << "frame " << t;
+    EXPECT_NEAR(foot_l[t].z, foot_l[2].z, 1e-5) << "frame " << t;
   }
   for (int t = 17; t < 28; ++t) {  // to 0.1 mm: the smoothing of a correction that follows a swing's curve
     EXPECT_NEAR(foot_r[t].x, foot_r[16].x, 1e-4) << "frame " << t;
     EXPECT_NEAR(foot_r[t].z, foot_r[16].z, 1e-4) << "frame " << t;
   }
   EXPECT_LT(glm::length(foot_r[15] - foot_r[14]), 0.01);  // the hand-over does not make the foot jump
+}
+
+namespace {
+// gliding_motion with bent knees and a root that jerks back and forth (+-1 cm every other frame) as it glides:
+// stage 1's smoothing cannot follow the jerk, so only the legs' IK can hold a foot exactly.
+Motion jerky_bent_motion(const Skeleton& s, int T, std::vector<bool>& contacts) {
+  Motion m = gliding_motion(s, T, contacts);
+  for (const char* side : {"_L", "_R"}) {
+    const int hip = s.joint_index(std::string("UpperLeg") + side), knee = s.joint_index(std::string("LowerLeg") + side),
+              ankle = s.joint_index(std::string("Foot") + side);
+    for (int t = 0; t < T; ++t) {
+      m.rot(t, hip) = axis_rotation('X', -0.35);  // the thigh forward, the shin back: a knee bent by 0.7 rad
+      m.rot(t, knee) = axis_rotation('X', 0.7);
+      m.rot(t, ankle) = axis_rotation('X', -0.35);
+    }
+  }
+  for (int t = 0; t < T; ++t) m.pos(t, 0).x += (t % 2 ? 0.01 : -0.01);
+  fk_in_place(m, s);
+  return m;
+}
+
+std::vector<glm::dmat3> global_rotations(const Motion& m, const Skeleton& s, int t) {
+  std::vector<glm::dmat3> g(s.n_joints());
+  for (int j = 0; j < s.n_joints(); ++j) g[j] = s.parents[j] < 0 ? m.rot(t, j) : g[s.parents[j]] * m.rot(t, j);
+  return g;
+}
+}  // namespace
+
+// jerky_bent_motion locked with the root's stage alone and with both stages (the default options).
+struct LockedBothWays {
+  std::vector<bool> contacts;
+  Motion input, root_only, with_ik;
+  FootLockOptions root_only_options, ik;
+  explicit LockedBothWays(const Skeleton& s) {
+    input = jerky_bent_motion(s, 30, contacts);
+    root_only = with_ik = input;
+    root_only_options.leg_ik = false;
+    foot_lock(root_only, s, contacts, root_only_options);
+    foot_lock(with_ik, s, contacts, ik);
+  }
+};
+
+TEST(FootLock, LegIkHoldsAFootTheRootCannot) {
+  const Skeleton& s = skeleton();
+  const LockedBothWays l(s);
+  const Motion &root_only = l.root_only, &with_ik = l.with_ik;
+  const int foot_l = s.contact_joints[0];
+  const std::vector<glm::dvec3> a = posed_joint(root_only, s, foot_l), b = posed_joint(with_ik, s, foot_l);
+  double slide_root_only = 0.0;
+  for (int t = 1; t < 15; ++t) {  // the left foot's contact: [0, 15)
+    slide_root_only = std::max(slide_root_only, glm::length(glm::dvec2(a[t].x - a[0].x, a[t].z - a[0].z)));
+    EXPECT_NEAR(b[t].x, b[0].x, 1e-9) << "frame " << t;
+    EXPECT_NEAR(b[t].z, b[0].z, 1e-9) << "frame " << t;
+    EXPECT_NEAR(b[t].y, a[t].y, 1e-9) << "frame " << t;  // its height is not changed
+  }
+  EXPECT_GT(slide_root_only, 0.005);  // the root alone leaves the foot sliding with the jerk
+  const int foot_r = s.contact_joints[2];
+  const std::vector<glm::dvec3> r = posed_joint(with_ik, s, foot_r);
+  for (int t = 11; t < 30; ++t) EXPECT_NEAR(glm::length(r[t] - r[10]), 0.0, 1e-9) << "frame " << t;
+  // only the legs' hip, knee and ankle rotations change; the feet keep their global orientation, the root and
+  // the upper body are where stage 1 put them
+  std::vector<int> legs;
+  for (const char* n : {"UpperLeg_L", "LowerLeg_L", "Foot_L", "UpperLeg_R", "LowerLeg_R", "Foot_R"})
+    legs.push_back(s.joint_index(n));
+  bool some_leg_turned = false;
+  for (int t = 0; t < 30; ++t) {
+    const auto ga = global_rotations(root_only, s, t), gb = global_rotations(with_ik, s, t);
+    for (int j = 0; j < s.n_joints(); ++j) {
+      const bool leg = std::find(legs.begin(), legs.end(), j) != legs.end();
+      const double d = glm::length(glm::dvec3(gb[j][0] - ga[j][0])) + glm::length(glm::dvec3(gb[j][1] - ga[j][1])) +
+                       glm::length(glm::dvec3(gb[j][2] - ga[j][2]));
+      if (leg) some_leg_turned |= d > 1e-6;
+      const bool keeps_global = !leg || j == s.joint_index("Foot_L") || j == s.joint_index("Foot_R");
+      if (keeps_global) {
+        EXPECT_LT(d, 1e-9) << s.names[j] << " frame " << t;
+      }
+    }
+    EXPECT_EQ(with_ik.pos(t, 0), root_only.pos(t, 0));
+    for (int j = 0; j < s.n_joints(); ++j) {  // the orthonormal rotations of a skeleton: bone lengths kept
+      const glm::dmat3 q = glm::transpose(with_ik.rot(t, j)) * with_ik.rot(t, j);
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(glm::length(q[c] - glm::dmat3(1.0)[c]), 0.0, 1e-9);
+    }
+  }
+  EXPECT_TRUE(some_leg_turned);
+  // m.positions (the JSON's) move with the posed legs: the left foot's stays at its frame-0 place too
+  for (int t = 1; t < 15; ++t) EXPECT_NEAR(with_ik.pos(t, foot_l).x, with_ik.pos(0, foot_l).x, 1e-9) << "frame " << t;
+}
+
+TEST(FootLock, ALiftedFootFadesBackWithoutAPop) {
+  const Skeleton& s = skeleton();
+  const LockedBothWays l(s);
+  const Motion &input = l.input, &root_only = l.root_only, &with_ik = l.with_ik;
+  const FootLockOptions &opt = l.root_only_options, &ik = l.ik;
+  std::vector<bool> contacts = l.contacts;
+  const int foot_l = s.contact_joints[0];
+  const std::vector<glm::dvec3> a = posed_joint(root_only, s, foot_l), b = posed_joint(with_ik, s, foot_l);
+  // the left foot lifts at frame 15: what IK moved it by shrinks over release_frames, then it is the root-only foot
+  double prev = glm::length(b[14] - a[14]);
+  for (int t = 15; t <= 15 + ik.release_frames; ++t) {
+    const double shift = glm::length(b[t] - a[t]);
+    EXPECT_LE(shift, prev + 1e-12) << "frame " << t;
+    prev = shift;
+  }
+  for (int t = 15 + ik.release_frames; t < 30; ++t) EXPECT_NEAR(glm::length(b[t] - a[t]), 0.0, 1e-9) << "frame " << t;
+  // a pin the legs cannot reach is let go: the root jumps 1 m under a planted foot
+  Motion jump = input;
+  for (int t = 8; t < 30; ++t)
+    for (int j = 0; j < s.n_joints(); ++j) jump.pos(t, j).z += 1.0;
+  Motion jumped = jump, jumped_root_only = jump;
+  foot_lock(jumped, s, contacts);  // stage 1 smooths the jump over +-2 frames: the legs would have to take ~0.5 m
+  foot_lock(jumped_root_only, s, contacts, opt);
+  const std::vector<glm::dvec3> ja = posed_joint(jumped_root_only, s, foot_l), jb = posed_joint(jumped, s, foot_l);
+  double largest = 0.0;
+  for (int t = 0; t < 30; ++t) {
+    EXPECT_TRUE(std::isfinite(jb[t].x + jb[t].y + jb[t].z));
+    largest = std::max(largest, glm::length(jb[t] - ja[t]));
+  }
+  EXPECT_LE(largest, ik.max_ik_shift + 1e-9);
+  // ... and fades back to where the motion puts it before it is pinned again (not held stretched at the limit)
+  double smallest_after_jump = 1e9;
+  for (int t = 8; t < 15; ++t) smallest_after_jump = std::min(smallest_after_jump, glm::length(jb[t] - ja[t]));
+  EXPECT_LT(smallest_after_jump, 1e-9);
+  EXPECT_GT(largest, 0.1);  // (the legs did take part of the jump first)
+  // straight legs (gliding_motion's T-pose) cannot lengthen: finite, and the feet stay at their height
+  Motion straight = gliding_motion(s, 30, contacts);
+  for (int t = 0; t < 30; ++t) straight.pos(t, 0).x += (t % 2 ? 0.01 : -0.01);
+  fk_in_place(straight, s);
+  Motion straight_ik = straight;
+  foot_lock(straight_ik, s, contacts);
+  const std::vector<glm::dvec3> sf = posed_joint(straight_ik, s, foot_l), s0 = posed_joint(straight, s, foot_l);
+  for (int t = 0; t < 30; ++t) {
+    EXPECT_TRUE(std::isfinite(sf[t].x + sf[t].y + sf[t].z));
+    EXPECT_GE(sf[t].y, s0[t].y - 1e-9) << "frame " << t;
+  }
 }
 
 TEST(FootLock, LiftsFeetOutOfTheFloor) {

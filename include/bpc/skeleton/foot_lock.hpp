@@ -1,13 +1,25 @@
-// bpc/skeleton/foot_lock.hpp - IK-free foot-skating clean-up of a recovered motion (issue 9).
+// bpc/skeleton/foot_lock.hpp - foot-skating clean-up of a recovered motion (issue 9).
 //
 // A generated motion's feet glide when the predicted root velocity and the leg motion disagree. The clean-up
-// keeps every joint rotation as generated and moves only the root on the ground plane: while a foot is in
-// contact, its horizontal position (the skeleton posed by the joint rotations from the root position, as BVH
-// and glTF show it) is pinned where the contact began, and the whole body is translated by
-// the correction that keeps it there. With both feet in contact the one planted first holds the body; when it
-// lifts, the other takes over where it stood. Between contacts the accumulated correction carries over, so
-// the body travels on from where the planted steps put it. The correction is smoothed over +-1 frame, and,
-// optionally, the body is lifted where the lowest foot joint would go below the floor (y = 0).
+// works in two stages on the skeleton as the joint rotations pose it from the root position (what BVH and
+// glTF show):
+//
+// 1. The root on the ground plane. While a foot is in contact, its horizontal position is pinned where the
+//    contact began, and the whole body is translated by the correction that keeps it there. With both feet in
+//    contact the one planted first holds the body; when it lifts, the other takes over where it stood. Between
+//    contacts the accumulated correction carries over, so the body travels on from where the planted steps put
+//    it. The correction is smoothed over +-smooth_frames, so that the body does not take the generated root's
+//    jerk (pinning exactly through the root alone doubled the jitter).
+// 2. The legs (leg_ik, default on). What stage 1 leaves - the smoothing's residual, and in double support the
+//    other foot's disagreement with the holder - is taken up by two-bone IK of the hip and knee rotations: each
+//    contact foot is put exactly where it was pinned, its global orientation kept (so the toes follow the
+//    ankle), the knee bending in the leg's own plane. When a foot lifts, what IK had moved it by fades out over
+//    release_frames (smoothstep), so a release does not pop. A pin that would need more than max_ik_shift is
+//    let go (a contact the legs cannot reach: the prediction was wrong, e.g. a shuffle whose feet never lift);
+//    the foot then fades back to where the motion puts it before it may be pinned again, so the legs never
+//    hold it stretched at the limit. Only the two legs' rotations change.
+//
+// Optionally, the body is lifted where the lowest foot joint would go below the floor (y = 0).
 //
 // Contacts come from the model's own foot-contact channels (features_to_motion's features, > 0.5), counted
 // only while the foot is near the floor (max_contact_height). Switchable per generation
@@ -21,6 +33,7 @@
 
 #include "bpc/core/error.hpp"
 #include "bpc/skeleton/features.hpp"
+#include "bpc/skeleton/rotation.hpp"
 #include "bpc/skeleton/skeleton.hpp"
 
 namespace bpc {
@@ -29,15 +42,160 @@ namespace skel {
 /// Settings of foot_lock (the defaults are what the pipeline uses).
 struct FootLockOptions {
   double max_contact_height = 0.08;  ///< a contact flag counts only with the foot's lowest contact joint this close to the floor (m)
-  int smooth_frames = 1;             ///< half-width of the moving average applied to the correction (frames)
+  int smooth_frames = 2;             ///< half-width of the moving average applied to the root correction (frames)
   bool floor = true;                 ///< lift the body where the lowest foot joint is below y = 0
+  bool leg_ik = true;                ///< stage 2: the legs' IK puts each contact foot exactly on its pin
+  int release_frames = 4;            ///< frames over which IK's shift of a lifted foot fades out
+  double max_ik_shift = 0.3;         ///< a pin further than this from the foot (m, horizontal) is let go
 };
+
+namespace detail {
+// Two-bone IK of one leg at one frame: rotates the hip joint (`hip`, child of a joint whose global rotation is
+// `parent_global`) and the knee so that the ankle moves to `target`, the ankle's global rotation unchanged.
+// `pos` / `glob`: the frame's FK positions and global rotations of the chain's joints (indexed by joint);
+// updates m's local rotations of hip, knee and ankle and `pos` of every joint below the hip.
+inline void two_bone_ik(Motion& m, int t, const std::vector<int>& below_hip, int hip, int knee, int ankle,
+                        const glm::dmat3& parent_global, const glm::dvec3& forward, const glm::dvec3& target,
+                        std::vector<glm::dvec3>& pos, std::vector<glm::dmat3>& glob) {
+  const glm::dvec3 H = pos[hip], K = pos[knee], A = pos[ankle];
+  const double l1 = glm::length(K - H), l2 = glm::length(A - K);
+  if (l1 < 1e-9 || l2 < 1e-9) return;
+  const double d = std::clamp(glm::length(target - H), std::abs(l1 - l2) + 1e-6, (l1 + l2) * (1.0 - 1e-6));
+  // (i) the knee angle that gives |ankle - hip| = d, turning the shin in the leg's plane
+  const double cur = std::acos(std::clamp(glm::dot(glm::normalize(H - K), glm::normalize(A - K)), -1.0, 1.0));
+  const double want = std::acos(std::clamp((l1 * l1 + l2 * l2 - d * d) / (2 * l1 * l2), -1.0, 1.0));
+  glm::dvec3 n = glm::cross(K - H, A - K);
+  glm::dmat3 bend(1.0);
+  if (std::abs(want - cur) > 1e-12) {
+    const bool straight = glm::length(n) < 1e-9 * l1 * l2 || cur > M_PI - 0.05;
+    if (straight) n = glm::cross(glob[hip] * glm::dvec3(0, 0, 1), glob[hip] * glm::dvec3(0, 1, 0));
+    n = glm::normalize(n);
+    const glm::dmat3 r_pos = axis_angle(n, want - cur), r_neg = axis_angle(n, cur - want);
+    const glm::dvec3 a_pos = K + r_pos * (A - K), a_neg = K + r_neg * (A - K);
+    if (straight)  // a straight leg bends as a knee does: the shin goes back, the knee forward
+      bend = glm::dot(a_pos - A, forward) < glm::dot(a_neg - A, forward) ? r_pos : r_neg;
+    else
+      bend = std::abs(glm::length(a_pos - H) - d) <= std::abs(glm::length(a_neg - H) - d) ? r_pos : r_neg;
+  }
+  // (ii) the whole leg turned about the hip so that the ankle points at the target
+  const glm::dvec3 bent_ankle = K + bend * (A - K);
+  const glm::dmat3 swing = rotation_between(bent_ankle - H, target - H);
+  const glm::dmat3 ankle_global = glob[ankle];
+  glob[hip] = swing * glob[hip];
+  glob[knee] = swing * bend * glob[knee];
+  m.rot(t, hip) = glm::transpose(parent_global) * glob[hip];
+  m.rot(t, knee) = glm::transpose(glob[hip]) * glob[knee];
+  m.rot(t, ankle) = glm::transpose(glob[knee]) * ankle_global;
+  // every joint below the hip turns with the leg about the hip (the foot's own orientation is kept, so its
+  // joints below the ankle move with the ankle)
+  const glm::dvec3 new_knee = H + swing * (K - H), new_ankle = H + swing * (bent_ankle - H);
+  for (int j : below_hip) {
+    if (j == knee) pos[j] = new_knee;
+    else if (j == ankle) pos[j] = new_ankle;
+    else pos[j] += new_ankle - A;
+  }
+}
+
+// Stage 2 of foot_lock (file comment): per side, the pin of each contact and the shift IK must give the foot
+// (fading out after a release); then two-bone IK per frame on `placed` (the posed skeleton after stage 1,
+// updated) and the same change of the chain's joints in m.positions.
+template <class SideContact>
+void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& placed, const FootLockOptions& opt,
+                     const SideContact& side_contact, const std::vector<glm::dvec2>& root_shift) {
+  const int T = m.n_frames, J = m.n_joints;
+  struct Leg { int hip, knee, ankle; std::vector<int> below_hip; };
+  Leg legs[2];
+  for (int side = 0; side < 2; ++side) {
+    Leg& g = legs[side];
+    g.ankle = s.contact_joints[2 * side];
+    g.knee = s.parents[g.ankle];
+    g.hip = g.knee >= 0 ? s.parents[g.knee] : -1;
+    BPC_CHECK(g.hip > 0, "foot_lock: joint '", s.names[g.ankle], "' has no hip and knee above it for the legs' IK");
+    // IK turns the thigh and the shin and keeps the foot's orientation: below the hip there may be only the
+    // knee, the ankle and what hangs from the ankle
+    auto descends_from = [&](int j, int a) {
+      for (int p = s.parents[j]; p >= 0; p = s.parents[p])
+        if (p == a) return true;
+      return false;
+    };
+    for (int j = 0; j < J; ++j) {
+      if (!descends_from(j, g.hip)) continue;
+      BPC_CHECK(j == g.knee || j == g.ankle || descends_from(j, g.ankle), "foot_lock: joint '", s.names[j],
+                "' hangs from the leg above the ankle '", s.names[g.ankle], "'; the legs' IK needs a hip-knee-ankle chain");
+      g.below_hip.push_back(j);
+    }
+  }
+  // the horizontal shift each foot needs, per frame and side
+  std::vector<glm::dvec2> shift(static_cast<size_t>(T) * 2, glm::dvec2(0.0));
+  for (int side = 0; side < 2; ++side) {
+    int pinned = -1, since_release = 0, cooldown = 0;
+    glm::dvec2 target(0.0), carried(0.0), released(0.0);
+    for (int t = 0; t < T; ++t) {
+      glm::dvec2 where(0.0);
+      const int k = side_contact(t, side, where);
+      where += root_shift[t];  // where stage 1 put that joint
+      if (k >= 0 && k != pinned && cooldown == 0) {  // a new pin (or the toe takes over): where the foot is shown now
+        target = where + carried;
+        pinned = k;
+      }
+      bool let_go = false;
+      if (pinned >= 0 && k == pinned) {
+        const glm::dvec2 r = target - where;
+        if (glm::length(r) <= opt.max_ik_shift) {
+          carried = r;
+          shift[static_cast<size_t>(t) * 2 + side] = r;
+          continue;
+        }
+        let_go = true;
+      }
+      if (pinned >= 0) {  // lifted, or let go: fade out what IK moved it by
+        pinned = -1;
+        released = carried;
+        since_release = 0;
+        // a foot let go slides back to where the motion puts it before it may be pinned again (else the legs
+        // would hold it at max_ik_shift, stretched, while the contact lasts)
+        if (let_go) cooldown = opt.release_frames + 1;
+      }
+      ++since_release;
+      if (cooldown > 0) --cooldown;
+      const double u = std::min(1.0, static_cast<double>(since_release) / std::max(1, opt.release_frames + 1));
+      carried = released * (1.0 - u * u * (3.0 - 2.0 * u));
+      shift[static_cast<size_t>(t) * 2 + side] = carried;
+    }
+  }
+  std::vector<glm::dvec3> pos(J);
+  std::vector<glm::dmat3> glob(J);
+  for (int t = 0; t < T; ++t) {
+    glm::dvec3* frame = &placed[static_cast<size_t>(t) * J];
+    bool any = false;
+    for (int side = 0; side < 2; ++side) any |= glm::length(shift[static_cast<size_t>(t) * 2 + side]) > 1e-9;
+    if (!any) continue;
+    for (int j = 0; j < J; ++j) {
+      pos[j] = frame[j];
+      glob[j] = s.parents[j] < 0 ? m.rot(t, j) : glob[s.parents[j]] * m.rot(t, j);
+    }
+    const glm::dvec3 forward = glob[0] * glm::dvec3(0, 0, 1);  // the rest pose faces +Z
+    for (int side = 0; side < 2; ++side) {
+      const glm::dvec2 r = shift[static_cast<size_t>(t) * 2 + side];
+      if (glm::length(r) <= 1e-9) continue;
+      const Leg& g = legs[side];
+      const std::vector<glm::dvec3> before(pos.begin(), pos.end());
+      two_bone_ik(m, t, g.below_hip, g.hip, g.knee, g.ankle, glob[s.parents[g.hip]], forward,
+                  pos[g.ankle] + glm::dvec3(r.x, 0.0, r.y), pos, glob);
+      for (int j : g.below_hip) m.pos(t, j) += pos[j] - before[j];
+    }
+    for (int j = 0; j < J; ++j) frame[j] = pos[j];
+  }
+}
+}  // namespace detail
 
 /// Pins contact feet (see the file comment). `contacts` [T * n_contact] as foot_contacts(features) for the
 /// skeleton's contact joints (Foot_L, Toes_L, Foot_R, Toes_R: the first two are the left foot, the last two
 /// the right). The feet are posed from m.rotations, m.offsets and the root's m.positions (as features_to_motion
-/// gives them). Changes m.positions only (every joint of a frame by the same offset). Throws bpc::Error when
-/// the sizes do not match.
+/// gives them). Stage 1 moves every joint of a frame in m.positions by the same offset; stage 2 (opt.leg_ik)
+/// changes the local rotations of the legs' hip, knee and ankle joints and moves those joints (and the toes) in
+/// m.positions by what the IK moved them in the posed skeleton. Nothing else changes. Throws bpc::Error when the
+/// sizes do not match, or, with leg_ik, when a contact joint does not hang from a hip-knee-ankle chain.
 inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& contacts,
                       const FootLockOptions& opt = FootLockOptions()) {
   const int T = m.n_frames, J = m.n_joints;
@@ -104,7 +262,7 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
     last_where[0] = where[0];
     last_where[1] = where[1];
   }
-  // smooth the correction (edges: shorter windows), then apply it to every joint
+  // smooth the correction (edges: shorter windows)
   std::vector<glm::dvec2> smooth(T);
   for (int t = 0; t < T; ++t) {
     const int a = std::max(0, t - opt.smooth_frames), b = std::min(T - 1, t + opt.smooth_frames);
@@ -112,19 +270,22 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
     for (int u = a; u <= b; ++u) acc += corr[u];
     smooth[t] = acc / static_cast<double>(b - a + 1);
   }
-  for (int t = 0; t < T; ++t) {
-    double lift = 0.0;
-    if (opt.floor) {
-      double lowest = posed_at(t, s.contact_joints[0]).y;
-      for (int k = 1; k < nc; ++k) lowest = std::min(lowest, posed_at(t, s.contact_joints[k]).y);
-      lift = std::max(0.0, -lowest);
-    }
+  // stage 1 applied: every joint of a frame moved by the frame's correction (both the motion's positions and
+  // the posed skeleton, which the legs' stage works on)
+  std::vector<glm::dvec3> placed = posed;
+  for (int t = 0; t < T; ++t)
     for (int j = 0; j < J; ++j) {
-      glm::dvec3& p = m.pos(t, j);
-      p.x += smooth[t].x;
-      p.z += smooth[t].y;
-      p.y += lift;
+      const glm::dvec3 d(smooth[t].x, 0.0, smooth[t].y);
+      m.pos(t, j) += d;
+      placed[static_cast<size_t>(t) * J + j] += d;
     }
+  if (opt.leg_ik) detail::pin_with_leg_ik(m, s, placed, opt, side_contact, smooth);
+  if (!opt.floor) return;
+  for (int t = 0; t < T; ++t) {
+    double lowest = placed[static_cast<size_t>(t) * J + s.contact_joints[0]].y;
+    for (int k = 1; k < nc; ++k) lowest = std::min(lowest, placed[static_cast<size_t>(t) * J + s.contact_joints[k]].y);
+    const double lift = std::max(0.0, -lowest);
+    for (int j = 0; j < J; ++j) m.pos(t, j).y += lift;
   }
 }
 

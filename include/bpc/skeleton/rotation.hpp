@@ -45,6 +45,29 @@ inline glm::dmat3 axis_rotation(char axis, double angle) {
   }
 }
 
+/// Rotation by `angle` radians about the unit vector `axis` (right-handed; Rodrigues' formula).
+inline glm::dmat3 axis_angle(const glm::dvec3& axis, double angle) {
+  const double c = std::cos(angle), s = std::sin(angle), k = 1.0 - c;
+  const double x = axis.x, y = axis.y, z = axis.z;
+  return mat_from_rows(c + x * x * k, x * y * k - z * s, x * z * k + y * s,   //
+                       y * x * k + z * s, c + y * y * k, y * z * k - x * s,   //
+                       z * x * k - y * s, z * y * k + x * s, c + z * z * k);
+}
+
+/// The smallest rotation that turns the direction of `from` into that of `to` (both non-zero; the identity
+/// when they are parallel; about a perpendicular axis when they are opposite).
+inline glm::dmat3 rotation_between(const glm::dvec3& from, const glm::dvec3& to) {
+  const glm::dvec3 u = glm::normalize(from), v = glm::normalize(to);
+  const glm::dvec3 c = glm::cross(u, v);
+  const double sin_a = glm::length(c), cos_a = glm::dot(u, v);
+  if (sin_a < 1e-12) {
+    if (cos_a > 0) return glm::dmat3(1.0);
+    const glm::dvec3 p = std::abs(u.x) < 0.9 ? glm::dvec3(1, 0, 0) : glm::dvec3(0, 1, 0);
+    return axis_angle(glm::normalize(glm::cross(u, p)), M_PI);
+  }
+  return axis_angle(c / sin_a, std::atan2(sin_a, cos_a));
+}
+
 /// Euler angles in degrees for the axes of `order` (e.g. "ZXY") -> R = R_order[0] R_order[1] ... (the BVH
 /// convention: intrinsic, in listed order).
 inline glm::dmat3 euler_to_matrix(const double* degrees, const std::string& order) {
