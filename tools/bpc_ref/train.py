@@ -400,6 +400,30 @@ class LatentSet:
         z = (z - self.mean[:n]) / self.std[:n]
         return z * tmask[..., None].to(z.dtype), tmask
 
+    def crop(self, z, tmask, prob, min_tokens, rng):
+        """Token crops of a normalised batch (train.flow.crop_prob / crop_min_tokens): each sample with probability
+        `prob` is cut to a random run of at least min_tokens of its valid tokens, moved to the start. The latent
+        is time-invariant (token i covers frames [4 i, 4 i + 4)), so a run of tokens is the latent of a shorter
+        motion that may start mid-movement; the statistics are per token position, so the run is
+        de-normalised at its old positions and normalised at its new ones. Returns (z, tmask), trimmed."""
+        if prob <= 0:
+            return z, tmask
+        n = z.shape[1]
+        raw = z * self.std[:n] + self.mean[:n]
+        out, mask = torch.zeros_like(raw), torch.zeros_like(tmask)
+        for i in range(z.shape[0]):
+            valid = int(tmask[i].sum())
+            if rng.random() < prob and valid > min_tokens:
+                length = rng.randint(min_tokens, valid)
+                a = rng.randint(0, valid - length)
+            else:
+                length, a = valid, 0
+            out[i, :length] = raw[i, a:a + length]
+            mask[i, :length] = True
+        m = int(mask.sum(1).max())
+        z = (out[:, :m] - self.mean[:m]) / self.std[:m]
+        return z * mask[:, :m, None].to(z.dtype), mask[:, :m]
+
     def decode(self, z_norm, n_frames, mask=None):
         n = z_norm.shape[1]
         return self.vae.decode(z_norm * self.std[:n] + self.mean[:n], n_frames, mask)
@@ -661,6 +685,7 @@ def stage_flow(args, cfg):
         st.set_lr()
         idx = [rng.randrange(len(data)) for _ in range(tc["batch"])]
         z0, tmask = lat.sample(idx)
+        z0, tmask = lat.crop(z0, tmask, float(tc.get("crop_prob", 0.0)), int(tc.get("crop_min_tokens", 10)), rng)
         emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
         t = torch.rand(len(idx))
         noise = torch.randn_like(z0)

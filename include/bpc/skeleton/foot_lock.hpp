@@ -163,7 +163,7 @@ void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& plac
       shift[static_cast<size_t>(t) * 2 + side] = carried;
     }
   }
-  std::vector<glm::dvec3> pos(J);
+  std::vector<glm::dvec3> pos(J), before(J);
   std::vector<glm::dmat3> glob(J);
   for (int t = 0; t < T; ++t) {
     glm::dvec3* frame = &placed[static_cast<size_t>(t) * J];
@@ -179,7 +179,7 @@ void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& plac
       const glm::dvec2 r = shift[static_cast<size_t>(t) * 2 + side];
       if (glm::length(r) <= 1e-9) continue;
       const Leg& g = legs[side];
-      const std::vector<glm::dvec3> before(pos.begin(), pos.end());
+      before = pos;
       two_bone_ik(m, t, g.below_hip, g.hip, g.knee, g.ankle, glob[s.parents[g.hip]], forward,
                   pos[g.ankle] + glm::dvec3(r.x, 0.0, r.y), pos, glob);
       for (int j : g.below_hip) m.pos(t, j) += pos[j] - before[j];
