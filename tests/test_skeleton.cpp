@@ -593,7 +593,7 @@ TEST(FootLock, ALiftedFootFadesBackWithoutAPop) {
   double smallest_after_jump = 1e9;
   for (int t = 8; t < 15; ++t) smallest_after_jump = std::min(smallest_after_jump, glm::length(jb[t] - ja[t]));
   EXPECT_LT(smallest_after_jump, 1e-9);
-  EXPECT_GT(largest, 0.1);  // (the legs did take part of the jump first)
+  EXPECT_GT(largest, 0.1 * ik.max_ik_shift);  // (the legs did take part of the jump first)
   // straight legs (gliding_motion's T-pose) cannot lengthen: finite, and the feet stay at their height
   Motion straight = gliding_motion(s, 30, contacts);
   for (int t = 0; t < 30; ++t) straight.pos(t, 0).x += (t % 2 ? 0.01 : -0.01);

@@ -46,7 +46,7 @@ struct FootLockOptions {
   bool floor = true;                 ///< lift the body where the lowest foot joint is below y = 0
   bool leg_ik = true;                ///< stage 2: the legs' IK puts each contact foot exactly on its pin
   int release_frames = 4;            ///< frames over which IK's shift of a lifted foot fades out
-  double max_ik_shift = 0.3;         ///< a pin further than this from the foot (m, horizontal) is let go
+  double max_ik_shift = 0.15;        ///< a pin further than this from the foot (m, horizontal) is let go
 };
 
 namespace detail {
