@@ -416,6 +416,12 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
   EXPECT_EQ(high.positions, high_before.positions);
   EXPECT_EQ(high.rotations, high_before.rotations);
   EXPECT_THROW(foot_lock(m, s, std::vector<bool>(7, true)), Error);
+  FootLockOptions bad;
+  bad.release_frames = -1;
+  EXPECT_NE(error_of([&] { foot_lock(m, s, contacts, bad); }).find("foot_lock: bad options"), std::string::npos);
+  bad = FootLockOptions();
+  bad.max_ik_shift = std::nan("");
+  EXPECT_THROW(foot_lock(m, s, contacts, bad), Error);
 }
 
 namespace {

@@ -29,6 +29,7 @@
 #include <glm/glm.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "bpc/core/error.hpp"
@@ -195,7 +196,8 @@ void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& plac
 /// gives them). Stage 1 moves every joint of a frame in m.positions by the same offset; stage 2 (opt.leg_ik)
 /// changes the local rotations of the legs' hip, knee and ankle joints and moves those joints (and the toes) in
 /// m.positions by what the IK moved them in the posed skeleton. Nothing else changes. Throws bpc::Error when the
-/// sizes do not match, or, with leg_ik, when a contact joint does not hang from a hip-knee-ankle chain.
+/// sizes do not match, when an option is out of range (negative frame counts, a non-finite length, a negative
+/// max_ik_shift), or, with leg_ik, when a contact joint does not hang from a hip-knee-ankle chain.
 inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& contacts,
                       const FootLockOptions& opt = FootLockOptions()) {
   const int T = m.n_frames, J = m.n_joints;
@@ -205,6 +207,11 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
             " contact flags for ", T, " frames x ", nc, " joints");
   BPC_CHECK(static_cast<int>(m.positions.size()) == T * J, "foot_lock: motion has ", m.positions.size(),
             " positions for ", T, " x ", J);
+  BPC_CHECK(std::isfinite(opt.max_contact_height) && opt.smooth_frames >= 0 && opt.release_frames >= 0 &&
+                std::isfinite(opt.max_ik_shift) && opt.max_ik_shift >= 0,
+            "foot_lock: bad options (max_contact_height ", opt.max_contact_height, ", smooth_frames ", opt.smooth_frames,
+            ", release_frames ", opt.release_frames, ", max_ik_shift ", opt.max_ik_shift,
+            "): the frame counts must be >= 0, the lengths finite and max_ik_shift >= 0");
   if (T < 2) return;
   // The feet pinned are those of the skeleton posed by the rotations from the root position (forward
   // kinematics: what BVH and glTF show). A generated motion's feature positions (recover_from_ric) put the feet
