@@ -145,8 +145,9 @@ struct GenerateParams {
   /// independently and only cross-fade them (false: the baseline of docs/long_motion.md).
   bool inpaint = true;
   /// Foot-skating clean-up (skel::foot_lock, include/bpc/skeleton/foot_lock.hpp) in the positions, BVH and JSON
-  /// made from the motion: contact feet are pinned and the root re-solved on the ground plane, feet kept above
-  /// the floor. Joint rotations and the features are never changed. false = the motion exactly as decoded.
+  /// made from the motion: contact feet are pinned, the root re-solved on the ground plane and the legs' hip,
+  /// knee and ankle rotations by two-bone IK, feet kept above the floor. The features and every other joint
+  /// rotation are never changed. false = the motion exactly as decoded.
   bool foot_lock = true;
 };
 
