@@ -100,9 +100,11 @@ inline void two_bone_ik(Motion& m, int t, const std::vector<int>& below_hip, int
 // Stage 2 of foot_lock (file comment): per side, the pin of each contact and the shift IK must give the foot
 // (fading out after a release); then two-bone IK per frame on `placed` (the posed skeleton after stage 1,
 // updated) and the same change of the chain's joints in m.positions.
-template <class SideContact>
-void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& placed, const FootLockOptions& opt,
-                     const SideContact& side_contact, const std::vector<glm::dvec2>& root_shift) {
+// `contact_joint` / `contact_where` [T * 2]: stage 1's contacts per frame and side (the pinned joint or -1, its
+// horizontal position before stage 1's correction `root_shift`).
+inline void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& placed, const FootLockOptions& opt,
+                            const std::vector<int>& contact_joint, const std::vector<glm::dvec2>& contact_where,
+                            const std::vector<glm::dvec2>& root_shift) {
   const int T = m.n_frames, J = m.n_joints;
   struct Leg { int hip, knee, ankle; std::vector<int> below_hip; };
   Leg legs[2];
@@ -132,9 +134,8 @@ void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& plac
     int pinned = -1, since_release = 0, cooldown = 0;
     glm::dvec2 target(0.0), carried(0.0), released(0.0);
     for (int t = 0; t < T; ++t) {
-      glm::dvec2 where(0.0);
-      const int k = side_contact(t, side, where);
-      where += root_shift[t];  // where stage 1 put that joint
+      const int k = contact_joint[static_cast<size_t>(t) * 2 + side];
+      const glm::dvec2 where = contact_where[static_cast<size_t>(t) * 2 + side] + root_shift[t];  // where stage 1 put it
       if (k >= 0 && k != pinned && cooldown == 0) {  // a new pin (or the toe takes over): where the foot is shown now
         target = where + carried;
         pinned = k;
@@ -235,6 +236,8 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
     return -1;
   };
   std::vector<glm::dvec2> corr(T, glm::dvec2(0.0));
+  std::vector<int> contact_joint(static_cast<size_t>(T) * 2, -1);  // per frame and side, for stage 2 too
+  std::vector<glm::dvec2> contact_where(static_cast<size_t>(T) * 2, glm::dvec2(0.0));
   glm::dvec2 anchor[2];
   int anchor_joint[2] = {-1, -1}, landed[2] = {0, 0};
   int holder = -1;  // the foot whose pin sets the correction
@@ -244,7 +247,8 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
     glm::dvec2 where[2] = {glm::dvec2(0.0), glm::dvec2(0.0)};
     int joint[2];
     for (int side = 0; side < 2; ++side) {
-      joint[side] = side_contact(t, side, where[side]);
+      joint[side] = contact_joint[static_cast<size_t>(t) * 2 + side] = side_contact(t, side, where[side]);
+      contact_where[static_cast<size_t>(t) * 2 + side] = where[side];
       if (joint[side] != anchor_joint[side]) anchor_joint[side] = -1;  // lifted, or the toe takes over
     }
     // The foot planted first holds the body (both planted: the mean of two pins let both slide by half the
@@ -286,7 +290,7 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
       m.pos(t, j) += d;
       placed[static_cast<size_t>(t) * J + j] += d;
     }
-  if (opt.leg_ik) detail::pin_with_leg_ik(m, s, placed, opt, side_contact, smooth);
+  if (opt.leg_ik) detail::pin_with_leg_ik(m, s, placed, opt, contact_joint, contact_where, smooth);
   if (!opt.floor) return;
   for (int t = 0; t < T; ++t) {
     double lowest = placed[static_cast<size_t>(t) * J + s.contact_joints[0]].y;
