@@ -1,8 +1,10 @@
 // Skeleton tests: skeleton.json loading, features -> positions / rotations, BVH -> motion -> features against
 // tools/bpc_ref/features.py on a SYNTHETIC Bandai-hierarchy BVH (golden case pipeline_skeleton), the BVH writer
-// round trip, bad BVH inputs and the JSON output.
+// round trip, bad BVH inputs, the JSON output and the foot lock (against tools/bpc_ref/foot_lock.py: golden case
+// pipeline_foot_lock).
 // Tolerances (|err| / (1 + |ref|)): float64 paths 1e-9; float32 features 1e-6; round trip features -> BVH ->
-// features 2e-5 (6-decimal text, float32 features, re-integrated root).
+// features 2e-5 (6-decimal text, float32 features, re-integrated root); the foot lock 1e-6 absolute (float32
+// references).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -422,6 +424,18 @@ TEST(FootLock, PinsContactFeetAndMovesTheWholeBodyRigidly) {
   bad = FootLockOptions();
   bad.max_ik_shift = std::nan("");
   EXPECT_THROW(foot_lock(m, s, contacts, bad), Error);
+  // a skeleton whose leg is not a hip-knee-ankle chain (a hand hanging from the left knee): the legs' IK refuses
+  // it before anything changes, so the motion is left as it was
+  Skeleton odd = s;
+  odd.parents[odd.joint_index("Hand_R")] = s.parents[s.contact_joints[0]];
+  Motion untouched = before;
+  EXPECT_NE(error_of([&] { foot_lock(untouched, odd, contacts); }).find("hangs from the leg above the ankle"),
+            std::string::npos);
+  EXPECT_EQ(untouched.positions, before.positions);
+  EXPECT_EQ(untouched.rotations, before.rotations);
+  Motion wrong_joints = before;
+  wrong_joints.n_joints -= 1;
+  EXPECT_NE(error_of([&] { foot_lock(wrong_joints, s, contacts); }).find("joints, the skeleton"), std::string::npos);
 }
 
 namespace {
@@ -625,6 +639,69 @@ TEST(FootLock, LiftsFeetOutOfTheFloor) {
     for (int k : s.contact_joints) lowest = std::min(lowest, m.pos(t, k).y);
     EXPECT_NEAR(lowest, 0.0, 1e-12);
   }
+}
+
+// Against the Python reference (bpc_ref.foot_lock, golden case pipeline_foot_lock): the SYNTHETIC walk's
+// features made to skate (root velocity scaled and wobbling, a 0.5 m root jump under a planted foot, the root
+// below the floor; contact channels from the feet's heights, two of them on a foot in the air) go through
+// features_to_motion + foot_lock with foot_contacts as the pipeline does, for the default options, without the
+// legs' IK, without smoothing (max_ik_shift 0.15, and 0.4: legs stretched to their reach) and a strict set (low
+// contact height, short release, small max_ik_shift, no floor). Positions to 1e-6 m and rotation matrices to
+// 1e-6: the float32 storage of the references (positions up to ~5 m: half an ulp is 2.4e-7 m; in float64 the
+// two agree to ~1e-13); the golden's generator checks that no branch of the lock is within rounding of its
+// threshold.
+TEST(FootLock, MatchesPython) {
+  const Skeleton& s = skeleton();
+  const test::Golden g("pipeline_foot_lock");
+  const Mat f = g.in("features");
+  const std::vector<bool> contacts = foot_contacts(f, s);
+  int cases = 0, turning = 0;
+  for (const std::string& key : g.z.names()) {
+    if (key.rfind("in.options.", 0) != 0) continue;
+    const std::string name = key.substr(std::strlen("in.options."));
+    SCOPED_TRACE(name);
+    // [max_contact_height, smooth_frames, floor, leg_ik, release_frames, max_ik_shift]
+    const std::vector<double> prm = g.z.at(key).values<double>();
+    ASSERT_EQ(prm.size(), 6u);
+    FootLockOptions opt;
+    opt.max_contact_height = prm[0];
+    opt.smooth_frames = static_cast<int>(prm[1]);
+    opt.floor = prm[2] != 0;
+    opt.leg_ik = prm[3] != 0;
+    opt.release_frames = static_cast<int>(prm[4]);
+    opt.max_ik_shift = prm[5];
+    const Motion before = features_to_motion(f, s);
+    Motion m = before;
+    foot_lock(m, s, contacts, opt);
+    const std::vector<double> rp = g.out("positions." + name).values<double>();
+    const std::vector<double> rr = g.out("rotations." + name).values<double>();
+    ASSERT_EQ(rp.size(), m.positions.size() * 3);
+    ASSERT_EQ(rr.size(), m.rotations.size() * 9);
+    double ep = 0, er = 0, moved = 0, turned = 0;
+    for (size_t i = 0; i < m.positions.size(); ++i)
+      for (int a = 0; a < 3; ++a) {
+        ep = std::max(ep, std::abs(m.positions[i][a] - rp[3 * i + a]));
+        moved = std::max(moved, std::abs(m.positions[i][a] - before.positions[i][a]));
+      }
+    for (size_t i = 0; i < m.rotations.size(); ++i)
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {  // the reference [..., 3, 3] is row-major
+          er = std::max(er, std::abs(at(m.rotations[i], r, c) - rr[9 * i + 3 * r + c]));
+          turned = std::max(turned, std::abs(at(m.rotations[i], r, c) - at(before.rotations[i], r, c)));
+        }
+    std::printf("[ golden ] foot lock (%s): positions %.3g m, rotations %.3g (the lock moved joints up to %.3g m, "
+                "turned rotation entries up to %.3g)\n", name.c_str(), ep, er, moved, turned);
+    EXPECT_LE(ep, 1e-6);
+    EXPECT_LE(er, 1e-6);
+    EXPECT_GT(moved, 0.1);  // the case is not trivial: the lock does move the body ...
+    if (!opt.leg_ik) {
+      EXPECT_EQ(turned, 0.0);
+    }
+    turning += turned > 0.01;  // ... and the legs (not in no_smooth: the holder is exact, the other foot let go)
+    ++cases;
+  }
+  EXPECT_EQ(cases, 5);
+  EXPECT_EQ(turning, 3);
 }
 
 TEST(Skeleton, ControlFeaturesKeepTheFrameCount) {

@@ -15,6 +15,11 @@ is listed in golden.EXTRA_MODULES):
     pipeline_part_edit  kinematic part edits (bpc_ref.part_edit) of a SYNTHETIC periodic walk (FK of sinusoidal
                         joint rotations): A, F, S on arms, legs (root following), trunk (pelvis), frame ramps,
                         periodic continuation and held ends, the whole body
+    pipeline_foot_lock  the foot lock (bpc_ref.foot_lock, C++ skel::foot_lock) of the SYNTHETIC walk's features
+                        made to skate (root velocity scaled and wobbling, a root jump, the root below the floor,
+                        contact channels from the feet's heights): features_to_motion -> foot_lock for the
+                        default options, without the legs' IK, without smoothing (max_ik_shift 0.15 and 0.4),
+                        and a strict set
 No real motion data and nothing derived from it is written.
 """
 import argparse
@@ -32,7 +37,7 @@ from bpc_ref.rng import Rng
 
 case = golden.case
 MY_CASES = ["pipeline_rng", "pipeline_schedule", "pipeline_sampler", "pipeline_phase", "pipeline_skeleton",
-            "pipeline_part_edit"]
+            "pipeline_part_edit", "pipeline_foot_lock"]
 
 
 def _i64(u):
@@ -340,6 +345,71 @@ def _part_edit():
         # [kind (character code), value, ramp weights (0 / 1), root follows (0 / 1), period]
         out["in.params." + name] = np.array([ord(kind), value, use_ramp, follows, period], dtype=np.float64)
         out["out." + name] = apply_part_edit(F, skel, e).astype(np.float32)  # what C++ returns; keeps the file small
+    return out
+
+
+# ------------------------------------------------------------------------------------------ foot lock
+FOOT_LOCK_OPTIONS = [  # (name, max_contact_height, smooth_frames, floor, leg_ik, release_frames, max_ik_shift)
+    ("default", 0.08, 2, True, True, 4, 0.15),
+    ("no_ik", 0.08, 2, True, False, 4, 0.15),
+    ("no_smooth", 0.08, 0, True, True, 4, 0.15),     # the holder exact: IK only for the other foot (let go here)
+    ("no_smooth_far", 0.08, 0, True, True, 6, 0.4),  # ... held up to 0.4 m: the legs stretched to their reach
+    ("strict", 0.06, 3, False, True, 1, 0.05),
+]
+
+
+def foot_lock_features(skel):
+    """Features [60, D] of the SYNTHETIC walk (synthetic_walk_features) made to skate: the root velocity scaled
+    and wobbling, the heading wobbling, a 0.5 m jump of the root at row 44 (under the left foot's contact: a pin
+    the legs cannot reach), the root 3 cm lower on rows 30-36 (the posed feet below the floor); contact channels
+    flag Foot while the ankle is below 4.5 cm and Toes while the toes are below 3 cm (so a contact goes toes ->
+    foot -> toes), plus two flags of a foot high in the air (rows 9 and 21: not a contact)."""
+    F = synthetic_walk_features(skel, T=61).astype(np.float64)
+    g = skel.groups
+    T = F.shape[0]
+    t = np.arange(T)
+    lv, rv, rh = g["root_lin_vel_xz"].start, g["root_rot_vel"].start, g["root_height"].start
+    F[:, lv] += 0.01 * np.sin(2 * np.pi * t / 7.0)
+    F[:, lv + 1] *= 1.25 + 0.1 * np.sin(2 * np.pi * t / 11.0)
+    F[:, rv] += 0.01 * np.sin(2 * np.pi * t / 13.0)
+    F[44, lv + 1] += 0.5
+    F[30:37, rh] -= 0.03
+    y = F[:, g["ric"]].reshape(T, skel.n_joints - 1, 3)[:, :, 1]  # ric y is absolute
+    c = np.zeros((T, 4))
+    for k, j in enumerate(skel.contact_joints):
+        c[:, k] = y[:, j - 1] < (0.045 if k % 2 == 0 else 0.03)
+    c[9, 0] = c[21, 3] = 1.0
+    F[:, g["foot_contact"]] = c
+    return F.astype(np.float32)
+
+
+@case("pipeline_foot_lock")
+def _foot_lock():
+    from bpc_ref import foot_lock as fl
+    from bpc_ref.skeleton import load_skeleton
+    skel = load_skeleton()
+    F = foot_lock_features(skel)
+    pos, rots, offs = fl.motion_from_features(F, skel)
+    contacts = fl.foot_contacts(F, skel)
+    out = {"in.features": F}
+    rng = np.random.RandomState(3)
+    for name, *prm in FOOT_LOCK_OPTIONS:
+        opt = fl.FootLockOptions(*prm)
+        p, r = fl.foot_lock(pos, rots, offs, skel, contacts, opt)
+        # far from every branch (contact height, max_ik_shift, ...): tiny changes of the thresholds or of the input
+        # change the output tinily, so float64 rounding in C++ cannot take another branch
+        h, k = prm[0], prm[5]
+        for o, noise in ((fl.FootLockOptions(h + 1e-7, *prm[1:]), 0.0), (fl.FootLockOptions(h - 1e-7, *prm[1:]), 0.0),
+                         (fl.FootLockOptions(*prm[:5], k + 1e-7), 0.0), (fl.FootLockOptions(*prm[:5], k - 1e-7), 0.0),
+                         (opt, 1e-9)):
+            p2, r2 = fl.foot_lock(pos + noise * rng.standard_normal(pos.shape), rots, offs, skel, contacts, o)
+            e = max(np.abs(p2 - p).max(), np.abs(r2 - r).max())
+            if e > 1e-6:
+                raise RuntimeError("pipeline_foot_lock %s: a branch of foot_lock is within rounding (change %g)"
+                                   % (name, e))
+        out["in.options." + name] = np.array(prm, dtype=np.float64)
+        out["out.positions." + name] = p.astype(np.float32)  # C++ compares with a tolerance; keeps the file small
+        out["out.rotations." + name] = r.astype(np.float32)
     return out
 
 

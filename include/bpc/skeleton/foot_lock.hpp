@@ -97,30 +97,26 @@ inline void two_bone_ik(Motion& m, int t, const std::vector<int>& below_hip, int
   }
 }
 
-// Stage 2 of foot_lock (file comment): per side, the pin of each contact and the shift IK must give the foot
-// (fading out after a release); then two-bone IK per frame on `placed` (the posed skeleton after stage 1,
-// updated) and the same change of the chain's joints in m.positions.
-// `contact_joint` / `contact_where` [T * 2]: stage 1's contacts per frame and side (the pinned joint or -1, its
-// horizontal position before stage 1's correction `root_shift`).
-inline void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3>& placed, const FootLockOptions& opt,
-                            const std::vector<int>& contact_joint, const std::vector<glm::dvec2>& contact_where,
-                            const std::vector<glm::dvec2>& root_shift) {
-  const int T = m.n_frames, J = m.n_joints;
-  struct Leg { int hip, knee, ankle; std::vector<int> below_hip; };
-  Leg legs[2];
+// The two legs' hip-knee-ankle chains of the skeleton (the ankle: the foot's first contact joint), with every
+// joint below each hip. Throws bpc::Error when a contact joint does not hang from such a chain (checked before
+// foot_lock changes anything, so an error leaves the motion as it was).
+struct LegChain { int hip, knee, ankle; std::vector<int> below_hip; };
+inline void leg_chains(const Skeleton& s, LegChain (&legs)[2]) {
+  const int J = s.n_joints();
+  auto descends_from = [&](int j, int a) {
+    for (int p = s.parents[j]; p >= 0; p = s.parents[p])
+      if (p == a) return true;
+    return false;
+  };
   for (int side = 0; side < 2; ++side) {
-    Leg& g = legs[side];
+    LegChain& g = legs[side];
     g.ankle = s.contact_joints[2 * side];
     g.knee = s.parents[g.ankle];
     g.hip = g.knee >= 0 ? s.parents[g.knee] : -1;
     BPC_CHECK(g.hip > 0, "foot_lock: joint '", s.names[g.ankle], "' has no hip and knee above it for the legs' IK");
     // IK turns the thigh and the shin and keeps the foot's orientation: below the hip there may be only the
     // knee, the ankle and what hangs from the ankle
-    auto descends_from = [&](int j, int a) {
-      for (int p = s.parents[j]; p >= 0; p = s.parents[p])
-        if (p == a) return true;
-      return false;
-    };
+    g.below_hip.clear();
     for (int j = 0; j < J; ++j) {
       if (!descends_from(j, g.hip)) continue;
       BPC_CHECK(j == g.knee || j == g.ankle || descends_from(j, g.ankle), "foot_lock: joint '", s.names[j],
@@ -128,6 +124,17 @@ inline void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3
       g.below_hip.push_back(j);
     }
   }
+}
+
+// Stage 2 of foot_lock (file comment): per side, the pin of each contact and the shift IK must give the foot
+// (fading out after a release); then two-bone IK per frame on `placed` (the posed skeleton after stage 1,
+// updated) and the same change of the chain's joints in m.positions.
+// `contact_joint` / `contact_where` [T * 2]: stage 1's contacts per frame and side (the pinned joint or -1, its
+// horizontal position before stage 1's correction `root_shift`).
+inline void pin_with_leg_ik(Motion& m, const Skeleton& s, const LegChain (&legs)[2], std::vector<glm::dvec3>& placed,
+                            const FootLockOptions& opt, const std::vector<int>& contact_joint,
+                            const std::vector<glm::dvec2>& contact_where, const std::vector<glm::dvec2>& root_shift) {
+  const int T = m.n_frames, J = m.n_joints;
   // the horizontal shift each foot needs, per frame and side
   std::vector<glm::dvec2> shift(static_cast<size_t>(T) * 2, glm::dvec2(0.0));
   for (int side = 0; side < 2; ++side) {
@@ -180,7 +187,7 @@ inline void pin_with_leg_ik(Motion& m, const Skeleton& s, std::vector<glm::dvec3
     for (int side = 0; side < 2; ++side) {
       const glm::dvec2 r = shift[static_cast<size_t>(t) * 2 + side];
       if (glm::length(r) <= 1e-9) continue;
-      const Leg& g = legs[side];
+      const LegChain& g = legs[side];
       before = pos;
       two_bone_ik(m, t, g.below_hip, g.hip, g.knee, g.ankle, glob[s.parents[g.hip]], forward,
                   pos[g.ankle] + glm::dvec3(r.x, 0.0, r.y), pos, glob);
@@ -203,6 +210,8 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
                       const FootLockOptions& opt = FootLockOptions()) {
   const int T = m.n_frames, J = m.n_joints;
   const int nc = static_cast<int>(s.contact_joints.size());
+  BPC_CHECK(m.n_joints == s.n_joints(), "foot_lock: motion has ", m.n_joints, " joints, the skeleton ",
+            s.n_joints());
   BPC_CHECK(nc == 4, "foot_lock: the skeleton has ", nc, " contact joints, expected 4 (Foot/Toes, left then right)");
   BPC_CHECK(contacts.size() == static_cast<size_t>(T) * nc, "foot_lock: ", contacts.size(),
             " contact flags for ", T, " frames x ", nc, " joints");
@@ -213,6 +222,8 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
             "foot_lock: bad options (max_contact_height ", opt.max_contact_height, ", smooth_frames ", opt.smooth_frames,
             ", release_frames ", opt.release_frames, ", max_ik_shift ", opt.max_ik_shift,
             "): the frame counts must be >= 0, the lengths finite and max_ik_shift >= 0");
+  detail::LegChain legs[2];
+  if (opt.leg_ik) detail::leg_chains(s, legs);  // before anything changes: an error leaves m as it was
   if (T < 2) return;
   // The feet pinned are those of the skeleton posed by the rotations from the root position (forward
   // kinematics: what BVH and glTF show). A generated motion's feature positions (recover_from_ric) put the feet
@@ -290,7 +301,7 @@ inline void foot_lock(Motion& m, const Skeleton& s, const std::vector<bool>& con
       m.pos(t, j) += d;
       placed[static_cast<size_t>(t) * J + j] += d;
     }
-  if (opt.leg_ik) detail::pin_with_leg_ik(m, s, placed, opt, contact_joint, contact_where, smooth);
+  if (opt.leg_ik) detail::pin_with_leg_ik(m, s, legs, placed, opt, contact_joint, contact_where, smooth);
   if (!opt.floor) return;
   for (int t = 0; t < T; ++t) {
     double lowest = placed[static_cast<size_t>(t) * J + s.contact_joints[0]].y;
