@@ -4,20 +4,25 @@
 # one markdown row per sampler and mode, means over the seeds.
 #
 #   scripts/seam_table.sh [--bpc build/bpc] [--model data/model] [--seeds 8] [--work DIR]
+#                         [--samplers "lcm ddim flow"]   # a subset (a model without some backbones)
 #
 # Needs the Python reference stack (/usr/bin/python3 with numpy). About 1.5 min
 # for 8 seeds on the 2-core development machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BPC=build/bpc MODEL=data/model SEEDS=8 WORK=
+BPC=build/bpc MODEL=data/model SEEDS=8 WORK= SAMPLERS="lcm ddim flow"
 while [ $# -gt 0 ]; do
   case "$1" in
     --bpc) BPC=$2; shift 2 ;;
     --model) MODEL=$2; shift 2 ;;
     --seeds) SEEDS=$2; shift 2 ;;
     --work) WORK=$2; shift 2 ;;
+    --samplers) SAMPLERS=$2; shift 2 ;;
     *) echo "seam_table.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
+done
+for s in $SAMPLERS; do
+  case $s in lcm|ddim|flow) ;; *) echo "seam_table.sh: unknown sampler '$s' (lcm, ddim, flow)" >&2; exit 2 ;; esac
 done
 PY=${PYTHON:-/usr/bin/python3}
 [ -x "$BPC" ] || { echo "seam_table.sh: no bpc program at '$BPC' (build it first)" >&2; exit 1; }
@@ -27,6 +32,7 @@ echo "| sampler | windows conditioned | seam max d (mean / max) | own spans max 
 echo "|---|---|---|---|---|---|---|---|---|---|"
 for cfg in "lcm 1" "lcm 4" "ddim 50" "flow 20"; do
   set -- $cfg
+  case " $SAMPLERS " in *" $1 "*) ;; *) continue ;; esac
   for mode in inpainting no; do
     flag=; [ $mode = no ] && flag=--no-inpaint
     for s in $(seq 1 "$SEEDS"); do

@@ -30,6 +30,25 @@ class GaitBandTests(unittest.TestCase):
         self.assertLess(gait_band_fraction(gait4, gait_band(8)), 0.05)
 
 
+class RenoisedSamplerTests(unittest.TestCase):
+    def test_rho_zero_is_euler_and_a_point_mass_is_reached_at_any_rho(self):
+        import torch
+        from bpc_ref.backbone_check import renoised_flow_sample
+        from bpc_ref.schedule import flow_sample
+        c = torch.tensor([[0.5, -1.0, 2.0]], dtype=torch.float64)
+        # a toy field: the exact velocity towards the point mass c for the conditional branch, a damped one for
+        # the unconditional (so that guidance matters)
+        v_fn = lambda z, t, cond: (z - c) / t if cond else 0.5 * (z - c) / t
+        z0 = torch.randn((1, 3), generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+        euler = flow_sample(v_fn, z0.clone(), num_steps=7, guidance=2.0)
+        same = renoised_flow_sample(v_fn, z0.clone(), 7, 2.0, 0.0, torch.Generator().manual_seed(1))
+        torch.testing.assert_close(same, euler, rtol=0, atol=1e-12)
+        exact = lambda z, t, cond: (z - c) / t
+        for rho in (0.0, 0.3, 1.0):
+            out = renoised_flow_sample(exact, z0.clone(), 5, 2.5, rho, torch.Generator().manual_seed(2))
+            torch.testing.assert_close(out, c, rtol=0, atol=1e-12)
+
+
 if __name__ == "__main__":
     unittest.main()
 

@@ -29,9 +29,14 @@ def training_config():
         comps = json.load(f)["components"]
     den = {k: v for k, v in comps["denoiser_ddpm"]["config"].items()
            if k not in ("n_latent", "latent_dim", "text_dim", "guidance_dim")}
+    pe = comps["controlnet_lcm"]["config"]["phase_encoder"]
+    with_offset = comps["phase_extractor"]["config"]["with_offset"]
     return {"vae": comps["vae"]["config"], "denoiser": den,
             "text_encoder": {"text_dim": comps["text_encoder"]["config"]["text_dim"]},
-            "lcm": {"guidance_dim": comps["denoiser_lcm"]["config"]["guidance_dim"]}}
+            "lcm": {"guidance_dim": comps["denoiser_lcm"]["config"]["guidance_dim"]},
+            "controlnet": {"cond_hidden": comps["controlnet_lcm"]["config"]["cond_hidden"],
+                           "phase_channels": pe["channels"], "kernel": pe["kernel"]},
+            "phase": {"channels": pe["phase_dim"] // (5 * (3 if with_offset else 2)), "with_offset": with_offset}}
 
 
 def seed(run, config_path, stages):
@@ -67,6 +72,19 @@ class SeedRunTests(unittest.TestCase):
             for name, t in d.state_dict().items():
                 np.testing.assert_array_equal(t.numpy(), arrays[name], err_msg="%s %s" % (stage, name))
         self.assertIn("student", torch.load(os.path.join(self.run, "lcm.pt"))["modules"])
+
+    def test_seeded_controlnets_are_the_exported_ones(self):
+        from bpc_ref.models import PhaseControlNet
+        seed(self.run, self.cfg_path, ["control-lcm", "control-flow"])
+        for stage, npz, gd in (("control-lcm", "controlnet_lcm", self.cfg["lcm"]["guidance_dim"]),
+                               ("control-flow", "controlnet_flow", 0)):
+            ck = torch.load(os.path.join(self.run, stage + ".pt"))
+            self.assertTrue(ck["final"])
+            cn = PhaseControlNet(T.controlnet_cfg(self.cfg, gd))
+            cn.load_state_dict(ck["modules"]["controlnet"])  # strict
+            arrays = np.load(os.path.join(MODEL, npz + ".npz"))
+            for name, t in cn.state_dict().items():
+                np.testing.assert_array_equal(t.numpy(), arrays[name], err_msg="%s %s" % (stage, name))
 
     def test_differing_config_is_refused(self):
         self.cfg["vae"]["latent_dim"] = 4

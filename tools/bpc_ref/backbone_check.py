@@ -3,6 +3,7 @@
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model [--backbone flow]
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --run RUN --config CFG
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --waves
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.backbone_check --model data/model --renoise 0,0.3,0.7,1
 
 - **order sensitivity**: a real walk latent (normalised, >= 120 frames) noised to level t; the backbone's clean-latent
   prediction with the tokens in their order, and with the tokens shuffled (prediction un-shuffled afterwards);
@@ -20,6 +21,10 @@
   20 t0), decoded; the waving hand's motion above 0.4 Hz (evaluate_vae.fast_motion) is compared with the real clip:
   median size (cm), median frequency (Hz) and the share of clips whose dominant frequency is >= 0.4 Hz. A backbone
   that keeps the wave scores like the real clips at every t0; one that regresses to the raise loses it as t0 grows.
+
+- **stochastic sampling** (`--renoise RHO,...`): the same waves generated from noise (2 seeds per clip) by a flow
+  sampler that re-noises each step's clean-latent prediction with a share rho of fresh noise
+  (renoised_flow_sample; rho 0 = Euler): does the deterministic sampler lose the waves?
 
 With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
 rest from --model, so a stage can be checked while it trains. Prints one JSON line.
@@ -163,6 +168,57 @@ def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guida
     return out
 
 
+def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
+    """Flow sampling from noise in which each step re-noises the clean-latent prediction to the next time, with a
+    share rho of fresh noise: z_s = (1 - s) x0 + s (sqrt(1 - rho) eps + sqrt(rho) n). rho 0 is Euler (the
+    library's sampler); rho > 0 is stochastic (a test of whether determinism loses the waves)."""
+    ts = [1.0 - i / num_steps for i in range(num_steps + 1)]
+    for t, s in zip(ts[:-1], ts[1:]):
+        u, c = v_fn(z, t, False), v_fn(z, t, True)
+        v = u + guidance * (c - u)
+        x0, eps = z - t * v, z + (1 - t) * v
+        if s == 0:
+            return x0
+        n = torch.randn(z.shape, generator=gen).to(z.dtype)
+        z = (1 - s) * x0 + s * ((1 - rho) ** 0.5 * eps + rho ** 0.5 * n)
+    return z
+
+
+@torch.no_grad()
+def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20):
+    """`--renoise`: for each rho, the test waves generated from noise with their captions (`seeds` per clip,
+    renoised_flow_sample), measured as wave_return measures them: {rho: {clips, fast_cm, hz, share_waving}}."""
+    from .evaluate_vae import WAVE_CUTOFF_HZ, WAVE_HAND, fast_motion
+    from .features import recover_from_ric
+    from .skeleton import load_skeleton
+    data = T.MotionData(cache, split)
+    joints = load_skeleton().names
+    mean, std = torch.from_numpy(data.mean).double(), torch.from_numpy(data.std).double()
+    den, g = m.denoisers["flow"], m.meta["sampling"]["flow_guidance"]
+    out = {}
+    for rho in rhos:
+        v = []
+        for i, c in enumerate(data.clips):
+            hand = WAVE_HAND.get(c["content"])
+            if not hand or c.get("mirrored"):
+                continue
+            n, frames = m.vae.tokens_for(data.feats[i].shape[0]), data.feats[i].shape[0]
+            emb = m.embed(data.captions[i][0])[None].to(m.dtype)
+            zero = torch.zeros_like(emb)
+            for sd in range(seeds):
+                gen = torch.Generator().manual_seed(1000 * sd + i)
+                z = torch.randn((1, n, m.latent_mean.shape[1]), generator=gen).to(m.dtype)
+                z = renoised_flow_sample(lambda zz, t, cond: den(zz, torch.tensor([1000.0 * t], dtype=m.dtype),
+                                                                 emb if cond else zero), z, steps, g, rho, gen)
+                y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], frames)
+                v.append(fast_motion(recover_from_ric(y[0].double() * std + mean).numpy(), joints.index(hand)))
+        v = np.array(v)
+        out["rho=%g" % rho] = {"clips": len(v), "fast_cm": round(100 * float(np.median(v[:, 0])), 1),
+                               "hz": round(float(np.median(v[:, 1])), 2),
+                               "share_waving": round(float(np.mean(v[:, 1] >= WAVE_CUTOFF_HZ)), 3)}
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default="data/model")
@@ -172,9 +228,19 @@ def main(argv=None):
     ap.add_argument("--cache", default="cache/motion")
     ap.add_argument("--split", default="test")
     ap.add_argument("--waves", action="store_true", help="the wave-return measure instead (flow backbone)")
+    ap.add_argument("--renoise", default=None, metavar="RHO,...",
+                    help="instead: waves from noise with a stochastic flow sampler per rho (e.g. 0,0.3,0.7,1)")
     args = ap.parse_args(argv)
-    if args.waves and args.backbone != "flow":
-        ap.error("--waves measures the flow backbone (give --backbone flow)")
+    if (args.waves or args.renoise) and args.backbone != "flow":
+        ap.error("--waves / --renoise measure the flow backbone (give --backbone flow)")
+    rhos = None
+    if args.renoise:
+        try:
+            rhos = [float(r) for r in args.renoise.split(",")]
+        except ValueError:
+            ap.error("--renoise: a comma-separated list of numbers in [0, 1], got %r" % args.renoise)
+        if not all(0.0 <= r <= 1.0 for r in rhos):
+            ap.error("--renoise: every rho must be in [0, 1], got %r" % args.renoise)
     torch.set_num_threads(1)
     m = Model(args.model)
     out = {"model": args.model}
@@ -188,7 +254,9 @@ def main(argv=None):
         den.eval()
         m.denoisers[args.backbone] = den
         out.update(run=args.run, step=ck["step"])
-    if args.waves:
+    if rhos is not None:
+        out.update(waves_from_noise=waves_from_noise(m, rhos, args.cache, args.split))
+    elif args.waves:
         out.update(wave_return=wave_return(m, args.cache, args.split))
     else:
         out.update(check(m, args.backbone, args.cache, args.split))

@@ -8,7 +8,8 @@ not change need not be retrained, e.g. the text encoder and the phase extractor 
 A stage that already has a checkpoint is left alone; a config that differs is refused, naming the keys.
 
 Stages: text, pae, vae (with its latent statistics), denoiser, flow, lcm (the exported EMA student, as student
-and EMA). A seeded checkpoint has no optimiser state and step 0: running the stage again with a larger
+and EMA), control-lcm, control-flow (the Phase ControlNets: with the other stages seeded, `bpc_ref.export` of
+the run rebuilds the shipped model, so one retrained stage can be swapped into it). A seeded checkpoint has no optimiser state and step 0: running the stage again with a larger
 `--steps` fine-tunes it from the committed weights (fresh optimiser, warm-up and schedule), which is how a
 machine without the run folder continues from the committed model.
 """
@@ -30,6 +31,8 @@ STAGES = {
     "denoiser": ("denoiser_ddpm", "denoiser", lambda cfg: T.denoiser_cfg(cfg)),
     "flow": ("denoiser_flow", "flow", lambda cfg: T.denoiser_cfg(cfg)),
     "lcm": ("denoiser_lcm", "ema", lambda cfg: T.denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"])),
+    "control-lcm": ("controlnet_lcm", "controlnet", lambda cfg: T.controlnet_cfg(cfg, cfg["lcm"]["guidance_dim"])),
+    "control-flow": ("controlnet_flow", "controlnet", lambda cfg: T.controlnet_cfg(cfg, 0)),
 }
 # tensors of an exported .npz that are checkpoint extras, not module parameters
 EXTRAS = {"vae": ("latent_mean", "latent_std")}

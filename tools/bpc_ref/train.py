@@ -678,6 +678,7 @@ def stage_flow(args, cfg):
     opt = adamw(flow.parameters(), tc["lr"])
     st = Stage(args, "flow", {"flow": flow}, opt, tc["steps"], warmup=300)
     diff_weight = float(tc.get("diff_weight", 0.0))
+    t_shift = float(tc.get("t_shift", 1.0))
     rng = random.Random(5 + st.step)
     torch.manual_seed(5 + st.step)
     flow.train()
@@ -687,7 +688,7 @@ def stage_flow(args, cfg):
         z0, tmask = lat.sample(idx)
         z0, tmask = lat.crop(z0, tmask, float(tc.get("crop_prob", 0.0)), int(tc.get("crop_min_tokens", 10)), rng)
         emb = drop_text(pick_embeddings(embs, idx, rng), tc["uncond_prob"])
-        t = torch.rand(len(idx))
+        t = shift_flow_times(torch.rand(len(idx)), t_shift)
         noise = torch.randn_like(z0)
         zt = (1 - t)[:, None, None] * z0 + t[:, None, None] * noise
         v = flow(zt, 1000 * t, emb, tmask=tmask)
@@ -704,6 +705,19 @@ def stage_flow(args, cfg):
         opt.step()
         st.tick(logs)
     st.save(final=st.done())
+
+
+def shift_flow_times(u, shift):
+    """Training times of the flow stage (`train.flow.t_shift`, default 1 = uniform): u ~ U(0, 1) mapped to
+    shift u / (1 + (shift - 1) u), the resolution-dependent time shift of SD3 (Esser et al. 2024). shift > 1
+    puts more of the training on high noise, where a sample decides whether a hand oscillates at all
+    (backbone_check --waves: the shipped backbone keeps 42 % of the test waves noised to t = 0.6, 27 % from
+    t = 0.85). Monotone, fixes 0 and 1; the sampler's uniform Euler grid is unchanged."""
+    if shift <= 0 or not math.isfinite(shift):
+        raise ValueError(f"train.flow.t_shift must be a positive number, got {shift}")
+    if shift == 1.0:
+        return u
+    return shift * u / (1 + (shift - 1) * u)
 
 
 def token_difference_loss(x0_hat, z0, tmask):
