@@ -8,10 +8,10 @@ not change need not be retrained, e.g. the text encoder and the phase extractor 
 A stage that already has a checkpoint is left alone; a config that differs is refused, naming the keys.
 
 Stages: text, pae, vae (with its latent statistics), denoiser, flow, lcm (the exported EMA student, as student
-and EMA), control-lcm, control-flow (the Phase ControlNets: with the other stages seeded, `bpc_ref.export` of
-the run rebuilds the shipped model, so one retrained stage can be swapped into it). A seeded checkpoint has no optimiser state and step 0: running the stage again with a larger
-`--steps` fine-tunes it from the committed weights (fresh optimiser, warm-up and schedule), which is how a
-machine without the run folder continues from the committed model.
+and EMA), control-lcm, control-flow (the Phase ControlNets: with every stage seeded but one retrained, the run
+folder holds a whole model for `bpc_ref.export`). A seeded checkpoint has no optimiser state and step 0:
+running the stage again with a larger `--steps` fine-tunes it from the committed weights (fresh optimiser,
+warm-up and schedule), which is how a machine without the run folder continues from the committed model.
 """
 import argparse
 import json
