@@ -119,10 +119,19 @@ def check(m, kind, cache="cache/motion", split="test", levels=(0.3, 0.6, 0.85, 0
 WAVE_LEVELS = (0.0, 0.3, 0.6, 0.85, 1.0)
 
 
+def wave_summary(rows, share_digits):
+    """[(fast motion m, dominant Hz)] of the waving hands -> {clips, fast_cm, hz (medians), share_waving}."""
+    from .evaluate_vae import WAVE_CUTOFF_HZ
+    v = np.array(rows)
+    return {"clips": len(v), "fast_cm": round(100 * float(np.median(v[:, 0])), 1),
+            "hz": round(float(np.median(v[:, 1])), 2),
+            "share_waving": round(float(np.mean(v[:, 1] >= WAVE_CUTOFF_HZ)), share_digits)}
+
+
 @torch.no_grad()
 def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guidance=None, seed=0, max_clips=None):
     """The wave-return measure (module docstring) of the flow backbone: {"real": {...}, "t0=0.30": {...}, ...}."""
-    from .evaluate_vae import WAVE_CUTOFF_HZ, WAVE_HAND, fast_motion
+    from .evaluate_vae import WAVE_HAND, fast_motion
     from .features import recover_from_ric
     from .schedule import flow_sample
     from .skeleton import load_skeleton
@@ -159,13 +168,7 @@ def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guida
                                 z, num_steps=max(1, int(round(20 * t0))), guidance=g, t_start=t0)
             y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], x.shape[1])
             rows.setdefault("t0=%.2f" % t0, []).append(hand_motion(y[0], j))
-    out = {}
-    for k, v in rows.items():
-        v = np.array(v)
-        out[k] = {"clips": len(v), "fast_cm": round(100 * float(np.median(v[:, 0])), 1),
-                  "hz": round(float(np.median(v[:, 1])), 2),
-                  "share_waving": round(float(np.mean(v[:, 1] >= WAVE_CUTOFF_HZ)), 2)}
-    return out
+    return {k: wave_summary(v, 2) for k, v in rows.items()}
 
 
 def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
@@ -188,7 +191,7 @@ def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
 def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20):
     """`--renoise`: for each rho, the test waves generated from noise with their captions (`seeds` per clip,
     renoised_flow_sample), measured as wave_return measures them: {rho: {clips, fast_cm, hz, share_waving}}."""
-    from .evaluate_vae import WAVE_CUTOFF_HZ, WAVE_HAND, fast_motion
+    from .evaluate_vae import WAVE_HAND, fast_motion
     from .features import recover_from_ric
     from .skeleton import load_skeleton
     data = T.MotionData(cache, split)
@@ -212,10 +215,7 @@ def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps
                                                                  emb if cond else zero), z, steps, g, rho, gen)
                 y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], frames)
                 v.append(fast_motion(recover_from_ric(y[0].double() * std + mean).numpy(), joints.index(hand)))
-        v = np.array(v)
-        out["rho=%g" % rho] = {"clips": len(v), "fast_cm": round(100 * float(np.median(v[:, 0])), 1),
-                               "hz": round(float(np.median(v[:, 1])), 2),
-                               "share_waving": round(float(np.mean(v[:, 1] >= WAVE_CUTOFF_HZ)), 3)}
+        out["rho=%g" % rho] = wave_summary(v, 3)
     return out
 
 

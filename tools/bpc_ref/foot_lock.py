@@ -32,8 +32,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .bvh import forward_kinematics
-from .features import features_to_local_rotations, recover_from_ric
+from .features import features_to_local_rotations, fk, recover_from_ric
 from .skeleton import Skeleton, load_skeleton
 
 
@@ -86,16 +85,6 @@ def rotation_between(frm, to) -> np.ndarray:
         p = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         return axis_angle(_normalize(np.cross(u, p)), math.pi)
     return axis_angle(c / sin_a, math.atan2(sin_a, cos_a))
-
-
-def _fk(parents, root, rotations, offsets) -> np.ndarray:
-    """features.hpp fk: root positions [T, 3], local rotations [T, J, 3, 3], offsets [J, 3] -> positions."""
-    T, J = rotations.shape[:2]
-    if len(root) != T or offsets.shape[0] != J or len(parents) != J:
-        raise ValueError("fk: sizes do not match (%d frames, %d joints)" % (len(root), len(parents)))
-    t = np.repeat(np.asarray(offsets, dtype=np.float64)[None], T, 0)
-    t[:, 0] = root
-    return forward_kinematics(parents, t, rotations)[0]
 
 
 def _check_features(f: np.ndarray, skel: Skeleton, who: str):
@@ -320,7 +309,7 @@ def foot_lock(positions, rotations, offsets, skel: Optional[Skeleton], contacts,
         raise ValueError("foot_lock: motion has %d rotations and %d offsets for %d x %d"
                          % (rots.size // 9, offs.size // 3, T, J))
     # the feet pinned are those of the skeleton posed by the rotations from the root position (FK)
-    posed = _fk(skel.parents, pos[:, 0], rots, offs)
+    posed = fk(skel, pos[:, 0], rots, offs)
 
     def side_contact(t, side):
         """(contact index 0..3 or -1, its horizontal position): a flagged contact joint with the foot's lowest
