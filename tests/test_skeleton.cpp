@@ -579,6 +579,31 @@ TEST(FootLock, LegIkHoldsAFootTheRootCannot) {
   for (int t = 1; t < 15; ++t) EXPECT_NEAR(with_ik.pos(t, foot_l).x, with_ik.pos(0, foot_l).x, 1e-9) << "frame " << t;
 }
 
+TEST(FootLock, LegIkLeavesALegWithoutAReachableRange) {
+  // The legs' IK of one frame (detail::two_bone_ik) asked to move the right ankle by 5 cm: a normal leg turns; a
+  // leg whose shin is 2e-7 m has no range of hip-ankle distances to solve in (the bones nearly cancel) and is left
+  // exactly as it was, where std::clamp would have been called with lo > hi.
+  const Skeleton& s = skeleton();
+  std::vector<bool> contacts;
+  bpc::skel::detail::LegChain legs[2];
+  bpc::skel::detail::leg_chains(s, legs);
+  const bpc::skel::detail::LegChain& g = legs[1];
+  for (double shin : {-1.0, 2e-7}) {  // -1: the skeleton's own shin
+    Motion m = jerky_bent_motion(s, 2, contacts);
+    if (shin > 0) m.offsets[g.ankle] = glm::normalize(m.offsets[g.ankle]) * shin;
+    fk_in_place(m, s);
+    const Motion before = m;
+    std::vector<glm::dvec3> pos(s.n_joints());
+    std::vector<glm::dmat3> glob = global_rotations(m, s, 0);
+    for (int j = 0; j < s.n_joints(); ++j) pos[j] = m.pos(0, j);
+    bpc::skel::detail::two_bone_ik(m, 0, g.below_hip, g.hip, g.knee, g.ankle, glob[s.parents[g.hip]], glob[0] * glm::dvec3(0, 0, 1),
+                        pos[g.ankle] + glm::dvec3(0.05, 0.0, 0.0), pos, glob);
+    const bool turned = m.rot(0, g.hip) != before.rot(0, g.hip) || m.rot(0, g.knee) != before.rot(0, g.knee);
+    EXPECT_EQ(turned, shin < 0) << "shin " << shin;
+    for (const glm::dvec3& p : pos) EXPECT_TRUE(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z));
+  }
+}
+
 TEST(FootLock, ALiftedFootFadesBackWithoutAPop) {
   const Skeleton& s = skeleton();
   const LockedBothWays l(s);

@@ -49,6 +49,20 @@ class RenoisedSamplerTests(unittest.TestCase):
             torch.testing.assert_close(out, c, rtol=0, atol=1e-12)
 
 
+class ArgumentTests(unittest.TestCase):
+    def test_guidance_needs_renoise_and_numbers(self):
+        import contextlib
+        import io
+        from bpc_ref.backbone_check import main
+        for argv, msg in ((["--guidance", "2.5,8"], "goes with --renoise"),
+                          (["--renoise", "0", "--guidance", "2.5,x"], "comma-separated list"),
+                          (["--renoise", "0", "--guidance", "-1"], ">= 0")):
+            err = io.StringIO()
+            with self.assertRaises(SystemExit), contextlib.redirect_stderr(err):
+                main(argv + ["--model", "/nonexistent"])  # refused before the model is read
+            self.assertIn(msg, err.getvalue())
+
+
 if __name__ == "__main__":
     unittest.main()
 

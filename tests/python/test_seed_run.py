@@ -63,10 +63,11 @@ class SeedRunTests(unittest.TestCase):
         vae.load_state_dict(ck["modules"]["vae"])  # strict: every parameter, nothing else
         np.testing.assert_array_equal(ck["latent_std"].numpy(), vae_npz["latent_std"])
         np.testing.assert_array_equal(vae.state_dict()["mem_pos"].numpy(), vae_npz["mem_pos"])
-        for stage, key, npz, gd in (("denoiser", "denoiser", "denoiser_ddpm", 0), ("flow", "flow", "denoiser_flow", 0),
-                                    ("lcm", "ema", "denoiser_lcm", self.cfg["lcm"]["guidance_dim"])):
+        for stage, key, npz, gd, kind in (("denoiser", "denoiser", "denoiser_ddpm", 0, "ddpm"),
+                                          ("flow", "flow", "denoiser_flow", 0, "flow"),
+                                          ("lcm", "ema", "denoiser_lcm", self.cfg["lcm"]["guidance_dim"], "lcm")):
             ck = torch.load(os.path.join(self.run, stage + ".pt"))
-            d = Denoiser(T.denoiser_cfg(self.cfg, gd))
+            d = Denoiser(T.denoiser_cfg(self.cfg, gd, kind))
             d.load_state_dict(ck["modules"][key])
             arrays = np.load(os.path.join(MODEL, npz + ".npz"))
             for name, t in d.state_dict().items():
@@ -76,11 +77,10 @@ class SeedRunTests(unittest.TestCase):
     def test_seeded_controlnets_are_the_exported_ones(self):
         from bpc_ref.models import PhaseControlNet
         seed(self.run, self.cfg_path, ["control-lcm", "control-flow"])
-        for stage, npz, gd in (("control-lcm", "controlnet_lcm", self.cfg["lcm"]["guidance_dim"]),
-                               ("control-flow", "controlnet_flow", 0)):
+        for stage, npz, kind in (("control-lcm", "controlnet_lcm", "lcm"), ("control-flow", "controlnet_flow", "flow")):
             ck = torch.load(os.path.join(self.run, stage + ".pt"))
             self.assertTrue(ck["final"])
-            cn = PhaseControlNet(T.controlnet_cfg(self.cfg, gd))
+            cn = PhaseControlNet(T.controlnet_cfg(self.cfg, kind))
             cn.load_state_dict(ck["modules"]["controlnet"])  # strict
             arrays = np.load(os.path.join(MODEL, npz + ".npz"))
             for name, t in cn.state_dict().items():
@@ -103,7 +103,7 @@ class SeedRunTests(unittest.TestCase):
 
     def test_seeded_stage_resumes_with_a_fresh_optimiser(self):
         seed(self.run, self.cfg_path, ["flow"])
-        flow = Denoiser(T.denoiser_cfg(self.cfg))
+        flow = Denoiser(T.denoiser_cfg(self.cfg, backbone="flow"))
         opt = torch.optim.AdamW(flow.parameters(), 1e-4)
         args = types.SimpleNamespace(run=self.run, max_minutes=None)
         st = T.Stage(args, "flow", {"flow": flow}, opt, 10)

@@ -25,6 +25,8 @@
 - **stochastic sampling** (`--renoise RHO,...`): the same waves generated from noise (2 seeds per clip) by a flow
   sampler that re-noises each step's clean-latent prediction with a share rho of fresh noise
   (renoised_flow_sample; rho 0 = Euler): does the deterministic sampler lose the waves?
+  With `--guidance G,...` the same from-noise measure is taken at each classifier-free guidance scale instead of the
+  model's flow_guidance (e.g. `--renoise 0 --guidance 2.5,5.5,8`: the deterministic sampler at three scales).
 
 With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
 rest from --model, so a stage can be checked while it trains. Prints one JSON line.
@@ -188,16 +190,18 @@ def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
 
 
 @torch.no_grad()
-def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20):
+def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20, guidance=None):
     """`--renoise`: for each rho, the test waves generated from noise with their captions (`seeds` per clip,
-    renoised_flow_sample), measured as wave_return measures them: {rho: {clips, fast_cm, hz, share_waving}}."""
+    renoised_flow_sample, CFG scale `guidance` or the model's flow_guidance), measured as wave_return measures them:
+    {rho: {clips, fast_cm, hz, share_waving}}."""
     from .evaluate_vae import WAVE_HAND, fast_motion
     from .features import recover_from_ric
     from .skeleton import load_skeleton
     data = T.MotionData(cache, split)
     joints = load_skeleton().names
     mean, std = torch.from_numpy(data.mean).double(), torch.from_numpy(data.std).double()
-    den, g = m.denoisers["flow"], m.meta["sampling"]["flow_guidance"]
+    den = m.denoisers["flow"]
+    g = m.meta["sampling"]["flow_guidance"] if guidance is None else guidance
     out = {}
     for rho in rhos:
         v = []
@@ -230,6 +234,8 @@ def main(argv=None):
     ap.add_argument("--waves", action="store_true", help="the wave-return measure instead (flow backbone)")
     ap.add_argument("--renoise", default=None, metavar="RHO,...",
                     help="instead: waves from noise with a stochastic flow sampler per rho (e.g. 0,0.3,0.7,1)")
+    ap.add_argument("--guidance", default=None, metavar="G,...",
+                    help="with --renoise: measure at each of these CFG scales instead of the model's flow_guidance")
     args = ap.parse_args(argv)
     if (args.waves or args.renoise) and args.backbone != "flow":
         ap.error("--waves / --renoise measure the flow backbone (give --backbone flow)")
@@ -241,6 +247,16 @@ def main(argv=None):
             ap.error("--renoise: a comma-separated list of numbers in [0, 1], got %r" % args.renoise)
         if not all(0.0 <= r <= 1.0 for r in rhos):
             ap.error("--renoise: every rho must be in [0, 1], got %r" % args.renoise)
+    scales = [None]
+    if args.guidance:
+        if rhos is None:
+            ap.error("--guidance goes with --renoise (e.g. --renoise 0 --guidance 2.5,8)")
+        try:
+            scales = [float(g) for g in args.guidance.split(",")]
+        except ValueError:
+            ap.error("--guidance: a comma-separated list of numbers, got %r" % args.guidance)
+        if not all(g >= 0.0 for g in scales):
+            ap.error("--guidance: every scale must be >= 0, got %r" % args.guidance)
     torch.set_num_threads(1)
     m = Model(args.model)
     out = {"model": args.model}
@@ -249,12 +265,15 @@ def main(argv=None):
             cfg = json.load(f)
         stage = {"ddpm": "denoiser", "flow": "flow"}[args.backbone]
         ck = torch.load(os.path.join(args.run, stage + ".pt"))
-        den = Denoiser(T.denoiser_cfg(cfg))
+        den = Denoiser(T.denoiser_cfg(cfg, backbone=args.backbone))
         den.load_state_dict(ck["modules"][stage])
         den.eval()
         m.denoisers[args.backbone] = den
         out.update(run=args.run, step=ck["step"])
-    if rhos is not None:
+    if rhos is not None and args.guidance:
+        out.update(waves_from_noise={"guidance=%g" % g: waves_from_noise(m, rhos, args.cache, args.split, guidance=g)
+                                     for g in scales})
+    elif rhos is not None:
         out.update(waves_from_noise=waves_from_noise(m, rhos, args.cache, args.split))
     elif args.waves:
         out.update(wave_return=wave_return(m, args.cache, args.split))

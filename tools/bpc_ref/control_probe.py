@@ -64,12 +64,12 @@ class RunGenerator:
         self.ext = PhaseExtractor(T.phase_cfg(cfg))
         self.ext.load_state_dict(ld("pae")["modules"]["extractor"])
         gdim = cfg["lcm"]["guidance_dim"] if backbone == "lcm" else 0
-        self.den = Denoiser(T.denoiser_cfg(cfg, gdim))
+        self.den = Denoiser(T.denoiser_cfg(cfg, gdim, backbone))
         self.den.load_state_dict(ld(backbone)["modules"]["ema" if backbone == "lcm" else "flow"])
         self.cn = None
         path = controlnet_path or os.path.join(run, "control-%s.pt" % backbone)
         if os.path.exists(path):
-            self.cn = PhaseControlNet(T.controlnet_cfg(cfg, gdim))
+            self.cn = PhaseControlNet(T.controlnet_cfg(cfg, backbone))
             self.cn.load_state_dict(torch.load(path)["modules"]["controlnet"])
         for m in (self.vae, self.text, self.ext, self.den) + ((self.cn,) if self.cn else ()):
             m.eval()

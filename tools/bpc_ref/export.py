@@ -47,11 +47,11 @@ def component_states(args, cfg):
     den_ck = T.load_final(args, "denoiser")
     out["denoiser_ddpm"] = (den_ck["modules"]["denoiser"], T.denoiser_cfg(cfg))
     optional = [("lcm", "denoiser_lcm", lambda ck: ck["modules"]["ema"], T.denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"])),
-                ("flow", "denoiser_flow", lambda ck: ck["modules"]["flow"], T.denoiser_cfg(cfg)),
+                ("flow", "denoiser_flow", lambda ck: ck["modules"]["flow"], T.denoiser_cfg(cfg, backbone="flow")),
                 ("pae", "phase_extractor", lambda ck: ck["modules"]["extractor"], T.phase_cfg(cfg)),
                 ("control-lcm", "controlnet_lcm", lambda ck: ck["modules"]["controlnet"],
-                 T.controlnet_cfg(cfg, cfg["lcm"]["guidance_dim"])),
-                ("control-flow", "controlnet_flow", lambda ck: ck["modules"]["controlnet"], T.controlnet_cfg(cfg, 0))]
+                 T.controlnet_cfg(cfg, "lcm")),
+                ("control-flow", "controlnet_flow", lambda ck: ck["modules"]["controlnet"], T.controlnet_cfg(cfg, "flow"))]
     for stage, name, get, ccfg in optional:
         if os.path.exists(os.path.join(args.run, stage + ".pt")):
             out[name] = (get(T.load_final(args, stage)), ccfg)

@@ -137,9 +137,10 @@ def _two_bone_ik(rot_t, below_hip, hip, knee, ankle, parent_global, forward, tar
     [J, 3] and `glob` [J, 3, 3] (the frame's posed positions and global rotations) are updated in place."""
     H, K, A = pos[hip].copy(), pos[knee].copy(), pos[ankle].copy()
     l1, l2 = _length(K - H), _length(A - K)
-    if l1 < 1e-9 or l2 < 1e-9:
+    reach_lo, reach_hi = abs(l1 - l2) + 1e-6, (l1 + l2) * (1.0 - 1e-6)
+    if l1 < 1e-9 or l2 < 1e-9 or not reach_lo < reach_hi:  # a degenerate leg (a bone under ~5e-7 m) is left as is
         return
-    d = _clamp(_length(target - H), abs(l1 - l2) + 1e-6, (l1 + l2) * (1.0 - 1e-6))
+    d = _clamp(_length(target - H), reach_lo, reach_hi)
     # (i) the knee angle that gives |ankle - hip| = d, turning the shin in the leg's plane
     cur = math.acos(_clamp(float(np.dot(_normalize(H - K), _normalize(A - K))), -1.0, 1.0))
     want = math.acos(_clamp((l1 * l1 + l2 * l2 - d * d) / (2 * l1 * l2), -1.0, 1.0))

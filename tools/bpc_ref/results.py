@@ -280,7 +280,7 @@ class Results:
 
         specs = []
         if self.has["denoiser_lcm"]:
-            specs.append(("lcm", f"LCM, {s['lcm_steps']} step (w {s['lcm_guidance']:g})", "lcm", False))
+            specs.append(("lcm", f"LCM, {s['lcm_steps']} step{'s' if s['lcm_steps'] != 1 else ''} (w {s['lcm_guidance']:g})", "lcm", False))
             if self.has["controlnet_lcm"] and self.has["phase_extractor"]:
                 specs.append(("lcm_control", "LCM + phase control (real clip's phase)", "lcm", True))
         if self.has["denoiser_ddpm"]:
@@ -615,7 +615,8 @@ class Results:
               "row's FID is between two halves of the test clips split by source file (sampling noise of FID "
               "at this size, not zero; docs/evaluation.md gives the floors). R-precision ceiling with these "
               "templated captions: 0.798 / 0.962 / 0.994.",
-              f"- Samplers (model.json defaults): LCM {self.sampling['lcm_steps']} step w "
+              f"- Samplers (model.json defaults): LCM {self.sampling['lcm_steps']} step"
+              f"{'s' if self.sampling['lcm_steps'] != 1 else ''} w "
               f"{self.sampling['lcm_guidance']:g}; DDIM {self.sampling['ddim_steps']} steps CFG "
               f"{self.sampling['ddim_guidance']:g}; flow {self.sampling['flow_steps']} Euler steps CFG "
               f"{self.sampling['flow_guidance']:g}; ControlNet strength {self.sampling['control_strength']:g}. "

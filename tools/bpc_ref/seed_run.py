@@ -29,10 +29,10 @@ STAGES = {
     "pae": ("phase_extractor", "extractor", lambda cfg: T.phase_cfg(cfg)),
     "vae": ("vae", "vae", lambda cfg: cfg["vae"]),
     "denoiser": ("denoiser_ddpm", "denoiser", lambda cfg: T.denoiser_cfg(cfg)),
-    "flow": ("denoiser_flow", "flow", lambda cfg: T.denoiser_cfg(cfg)),
+    "flow": ("denoiser_flow", "flow", lambda cfg: T.denoiser_cfg(cfg, backbone="flow")),
     "lcm": ("denoiser_lcm", "ema", lambda cfg: T.denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"])),
-    "control-lcm": ("controlnet_lcm", "controlnet", lambda cfg: T.controlnet_cfg(cfg, cfg["lcm"]["guidance_dim"])),
-    "control-flow": ("controlnet_flow", "controlnet", lambda cfg: T.controlnet_cfg(cfg, 0)),
+    "control-lcm": ("controlnet_lcm", "controlnet", lambda cfg: T.controlnet_cfg(cfg, "lcm")),
+    "control-flow": ("controlnet_flow", "controlnet", lambda cfg: T.controlnet_cfg(cfg, "flow")),
 }
 # tensors of an exported .npz that are checkpoint extras, not module parameters
 EXTRAS = {"vae": ("latent_mean", "latent_std")}

@@ -444,8 +444,17 @@ def text_cfg(cfg, vocab):
     return dict(cfg["text_encoder"], vocab_size=len(vocab.words))
 
 
-def denoiser_cfg(cfg, guidance_dim=0):
-    return dict(cfg["denoiser"], n_latent=cfg["vae"]["n_latent"], latent_dim=cfg["vae"]["latent_dim"],
+BACKBONES = ("ddpm", "lcm", "flow")
+
+
+def denoiser_cfg(cfg, guidance_dim=0, backbone="ddpm"):
+    """The denoiser config of one backbone: `denoiser` (shared by the DDPM backbone and its LCM student, which
+    starts from its weights) with `flow_denoiser`'s keys on top for the flow backbone, so that the flow backbone
+    can be larger than the other two (configs/shipped.json: d_model 192; docs/models.md "A larger flow backbone")."""
+    if backbone not in BACKBONES:
+        raise ValueError("backbone must be one of %s, got %r" % (BACKBONES, backbone))
+    sizes = dict(cfg["denoiser"], **(cfg.get("flow_denoiser", {}) if backbone == "flow" else {}))
+    return dict(sizes, n_latent=cfg["vae"]["n_latent"], latent_dim=cfg["vae"]["latent_dim"],
                 text_dim=cfg["text_encoder"]["text_dim"], guidance_dim=guidance_dim)
 
 
@@ -593,7 +602,7 @@ def stage_lcm(args, cfg):
     lat = LatentSet(args, data)
     text, vocab, ck = frozen_text(args, cfg)
     den_ck = load_final(args, "denoiser")
-    teacher = Denoiser(denoiser_cfg(cfg))
+    teacher = Denoiser(denoiser_cfg(cfg, backbone=teacher_kind))
     if teacher_kind == "flow":
         teacher.load_state_dict(load_final(args, "flow")["modules"]["flow"])
     else:
@@ -673,7 +682,7 @@ def stage_flow(args, cfg):
     lat = LatentSet(args, data)
     text, vocab, _ = frozen_text(args, cfg)
     embs = caption_embeddings(text, vocab, data, cfg["text_encoder"]["max_words"])
-    flow = Denoiser(denoiser_cfg(cfg))
+    flow = Denoiser(denoiser_cfg(cfg, backbone="flow"))
     init_positions_(flow, tc)
     opt = adamw(flow.parameters(), tc["lr"])
     st = Stage(args, "flow", {"flow": flow}, opt, tc["steps"], warmup=300)
@@ -873,10 +882,12 @@ def augmented_targets(args, cfg, data, lat):
     return out["refs"], out
 
 
-def controlnet_cfg(cfg, guidance_dim):
+def controlnet_cfg(cfg, backbone):
+    """The config of the Phase ControlNet of `backbone` ("lcm" or "flow"): its trunk is a copy of that backbone."""
     cc = cfg["controlnet"]
+    gdim = cfg["lcm"]["guidance_dim"] if backbone == "lcm" else 0
     phase_dim = len(PARTS) * cfg["phase"]["channels"] * (3 if cfg["phase"]["with_offset"] else 2)
-    return {"denoiser": denoiser_cfg(cfg, guidance_dim), "cond_hidden": cc["cond_hidden"],
+    return {"denoiser": denoiser_cfg(cfg, gdim, backbone), "cond_hidden": cc["cond_hidden"],
             "phase_encoder": dict({"phase_dim": phase_dim, "channels": cc["phase_channels"], "kernel": cc["kernel"],
                                    "n_latent": cfg["vae"]["n_latent"], "latent_dim": cfg["vae"]["latent_dim"]},
                                   **({"frames_per_token": cfg["vae"]["frames_per_token"]}
@@ -919,12 +930,12 @@ def stage_control(args, cfg, backbone_kind):
         backbone.load_state_dict(load_final(args, "lcm")["modules"]["ema"])
     else:
         gdim = 0
-        backbone = Denoiser(denoiser_cfg(cfg))
+        backbone = Denoiser(denoiser_cfg(cfg, backbone="flow"))
         backbone.load_state_dict(load_final(args, "flow")["modules"]["flow"])
     backbone.eval()
     for p in backbone.parameters():
         p.requires_grad_(False)
-    cn = PhaseControlNet(controlnet_cfg(cfg, gdim))
+    cn = PhaseControlNet(controlnet_cfg(cfg, backbone_kind))
     cn.init_from_backbone(backbone)
     # The phase path (phase encoder + control MLP) starts from scratch while the trunk starts from the
     # backbone: it gets a larger learning rate so that it develops within a short run.

@@ -60,8 +60,11 @@ inline void two_bone_ik(Motion& m, int t, const std::vector<int>& below_hip, int
                         std::vector<glm::dvec3>& pos, std::vector<glm::dmat3>& glob) {
   const glm::dvec3 H = pos[hip], K = pos[knee], A = pos[ankle];
   const double l1 = glm::length(K - H), l2 = glm::length(A - K);
-  if (l1 < 1e-9 || l2 < 1e-9) return;
-  const double d = std::clamp(glm::length(target - H), std::abs(l1 - l2) + 1e-6, (l1 + l2) * (1.0 - 1e-6));
+  // the reachable hip-ankle distances, kept 1e-6 off the straight and the folded leg; a leg whose shorter bone is
+  // under about 5e-7 m has no such range (std::clamp would get lo > hi): it is left as it is, like a zero bone
+  const double reach_lo = std::abs(l1 - l2) + 1e-6, reach_hi = (l1 + l2) * (1.0 - 1e-6);
+  if (l1 < 1e-9 || l2 < 1e-9 || !(reach_lo < reach_hi)) return;
+  const double d = std::clamp(glm::length(target - H), reach_lo, reach_hi);
   // (i) the knee angle that gives |ankle - hip| = d, turning the shin in the leg's plane
   const double cur = std::acos(std::clamp(glm::dot(glm::normalize(H - K), glm::normalize(A - K)), -1.0, 1.0));
   const double want = std::acos(std::clamp((l1 * l1 + l2 * l2 - d * d) / (2 * l1 * l2), -1.0, 1.0));
