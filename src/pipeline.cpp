@@ -352,6 +352,12 @@ Model Model::load(const std::string& dir_in) {
     d.ddim_guidance = s.float_or("ddim_guidance", d.ddim_guidance);
     d.flow_guidance = s.float_or("flow_guidance", d.flow_guidance);
     d.control_strength = s.float_or("control_strength", d.control_strength);
+    d.flow_late_guidance = s.float_or("flow_late_guidance", d.flow_late_guidance);
+    d.flow_late_t = s.float_or("flow_late_t", d.flow_late_t);
+    BPC_CHECK(d.flow_late_t >= 0.0 && d.flow_late_t <= 1.0, where, ": model.json sampling.flow_late_t must be in [0, 1], got ",
+              d.flow_late_t);
+    BPC_CHECK(std::isfinite(d.flow_late_guidance) && std::abs(d.flow_late_guidance) <= std::numeric_limits<float>::max(),
+              where, ": model.json sampling.flow_late_guidance must be finite, got ", d.flow_late_guidance);
   }
   BPC_CHECK(meta.has("vocabulary"), where, ": model.json has no 'vocabulary' (the text encoder's word list)");
   try {
@@ -528,6 +534,11 @@ int Model::steps_for(const GenerateParams& p) const {
   if (p.steps != 0) return p.steps;
   const auto& d = impl_->defaults;
   return p.sampler == SamplerKind::LCM ? d.lcm_steps : p.sampler == SamplerKind::DDIM ? d.ddim_steps : d.flow_steps;
+}
+LateGuidance Model::late_guidance_for(const GenerateParams& p) const {
+  if (p.sampler != SamplerKind::Flow) return {};
+  const auto& d = impl_->defaults;
+  return {p.late_guidance ? *p.late_guidance : d.flow_late_guidance, p.late_guidance_t ? *p.late_guidance_t : d.flow_late_t};
 }
 double Model::guidance_for(const GenerateParams& p) const {
   if (p.guidance) return *p.guidance;
@@ -870,6 +881,15 @@ void Model::validate(const GenerateParams& p) const {
   const double fmax = std::numeric_limits<float>::max();
   BPC_CHECK(std::isfinite(guidance_for(p)) && std::abs(guidance_for(p)) <= fmax,
             "guidance must be finite (within float range), got ", guidance_for(p));
+  if (p.late_guidance || p.late_guidance_t) {
+    BPC_CHECK(p.sampler == SamplerKind::Flow, "late guidance is a flow sampler setting (sampler ",
+              sampler_kind_name(p.sampler), ")");
+    const LateGuidance late = late_guidance_for(p);
+    BPC_CHECK(std::isfinite(late.guidance) && std::abs(late.guidance) <= fmax,
+              "late guidance must be finite (within float range), got ", late.guidance);
+    BPC_CHECK(late.until_t >= 0.0 && late.until_t <= 1.0, "late guidance: the flow time it starts at must be in [0, 1], got ",
+              late.until_t);
+  }
   if (!p.timeline.empty()) {
     // checked by plan_windows_checked
   } else if (p.embedding.size() != 0) {
@@ -1018,7 +1038,7 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
       ddim_sample(predict, c.z, m.schedule, steps, guidance, m.ddim_offset, &c.ss);
       break;
     case SamplerKind::Flow:
-      flow_sample(predict, c.z, steps, guidance, &c.ss);
+      flow_sample(predict, c.z, steps, guidance, &c.ss, model.late_guidance_for(p));
       break;
   }
   if (inp && inp->n > 0) c.z.topRows(inp->n) = inp->known;

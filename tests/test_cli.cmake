@@ -94,6 +94,13 @@ else()
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|ddim|--steps|3|--guidance|2.5|--out|${_o}/ddim.bvh")
   bpc_cli_test(generate_flow 0 "generated 12 frames \\(flow, 4 steps"
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--json|${_o}/flow.json" -DEXISTS=${_o}/flow.json)
+  bpc_cli_test(generate_flow_late 0 "generated 12 frames \\(flow, 4 steps"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--late-guidance|6|--late-guidance-t|0.5|--out|${_o}/late.bvh"
+    -DEXISTS=${_o}/late.bvh)
+  bpc_cli_test(late_guidance_lcm 1 "late guidance is a flow sampler setting \\(sampler lcm\\)"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--late-guidance|6|--out|${_o}/x.bvh")
+  bpc_cli_test(late_guidance_t_range 1 "must be in \\[0, 1\\], got 2"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--late-guidance-t|2|--out|${_o}/x.bvh")
   bpc_cli_test(generate_control 0 "phase control"
     "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--edit|right_arm.A*=1.5|--edit|legs.F*=0.5|--edit|right_arm.S+=0.125|--edit-mode|control|--strength|1|--out|${_o}/edited.bvh"
     -DUNCHANGED=${_ref} -DEXISTS=${_o}/edited.bvh)

@@ -154,6 +154,14 @@ TEST(Pipeline, SamplersMatchPython) {
   expect_close(ctx.generate(p).features_norm, g, "lcm2_w3", kTolE2E);
   expect_close(ctx.generate(params(SamplerKind::DDIM, 0)).features_norm, g, "ddim_default", kTolE2E);
   expect_close(ctx.generate(params(SamplerKind::Flow, 0)).features_norm, g, "flow_default", kTolE2E);
+  GenerateParams late = params(SamplerKind::Flow, 0);  // late guidance: the steps at t <= 0.5 (2 of 4) at CFG 5
+  late.late_guidance = 5.0;
+  late.late_guidance_t = 0.5;
+  const Mat late_out = ctx.generate(late).features_norm;
+  expect_close(late_out, g, "flow_late", kTolE2E);
+  EXPECT_GT((late_out - ctx.generate(params(SamplerKind::Flow, 0)).features_norm).cwiseAbs().maxCoeff(), 1e-3f);
+  late.late_guidance_t = 0.0;  // off: the plain sampler, bit for bit
+  EXPECT_EQ(ctx.generate(late).features_norm, ctx.generate(params(SamplerKind::Flow, 0)).features_norm);
   // Kinematics of lcm1: joint positions from the unnormalised features (metres), as decoded (the reference is
   // recover_from_ric; the foot lock is tested in test_skeleton.cpp).
   GenerateParams raw = params(SamplerKind::LCM, 1);
@@ -782,6 +790,18 @@ TEST(Pipeline, BadInputs) {
   p = params(SamplerKind::LCM, 1);
   p.guidance = std::numeric_limits<double>::quiet_NaN();
   expect_error([&] { ctx.generate(p); }, "guidance must be finite");
+  p = params(SamplerKind::LCM, 1);
+  p.late_guidance = 5.0;
+  expect_error([&] { ctx.generate(p); }, "late guidance is a flow sampler setting (sampler lcm)");
+  p = params(SamplerKind::Flow, 2);
+  p.late_guidance = std::numeric_limits<double>::infinity();
+  p.late_guidance_t = 0.5;
+  expect_error([&] { ctx.generate(p); }, "late guidance must be finite");
+  p.late_guidance = 5.0;
+  p.late_guidance_t = 1.5;
+  expect_error([&] { ctx.generate(p); }, "must be in [0, 1], got 1.5");
+  p.late_guidance_t = std::numeric_limits<double>::quiet_NaN();
+  expect_error([&] { ctx.generate(p); }, "must be in [0, 1]");
   // Phase and edits.
   expect_error([&] { ctx.extract_phase(); }, "no motion generated yet");
   Mat bad = Mat::Zero(10, 257);

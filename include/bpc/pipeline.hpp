@@ -102,6 +102,9 @@ struct WindowPlan {
 struct SamplingDefaults {
   int lcm_steps = 1, ddim_steps = 50, flow_steps = 20;
   double lcm_guidance = 7.5, ddim_guidance = 7.5, flow_guidance = 5.0, control_strength = 1.0;
+  /// flow: "flow_late_guidance" / "flow_late_t", the CFG scale of the steps at flow time t <= flow_late_t
+  /// (LateGuidance; flow_late_t 0 = off, the default)
+  double flow_late_guidance = 1.0, flow_late_t = 0.0;
 };
 
 /// What to generate. Text or embedding; everything left empty takes the model's default.
@@ -117,6 +120,9 @@ struct GenerateParams {
   std::optional<double> guidance;  ///< LCM: the embedded w; DDIM / flow: the CFG scale (1 = no uncond. call)
   Mat control;                   ///< phase manifold [n_frames, manifold_width]; empty = no control
   std::optional<double> strength;  ///< ControlNet residual scale (default: model.json control_strength)
+  /// flow only: the CFG scale of the low-noise steps, t <= late_guidance_t (default: model.json flow_late_guidance
+  /// / flow_late_t; late_guidance_t 0 turns it off). docs/pipeline.md "Late guidance".
+  std::optional<double> late_guidance, late_guidance_t;
   /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
@@ -240,6 +246,8 @@ class Model {
   /// Steps a generation with `p` would use (p.steps or the default), and its guidance.
   int steps_for(const GenerateParams& p) const;
   double guidance_for(const GenerateParams& p) const;
+  /// The flow sampler's late guidance for `p` (p's fields, else the model's defaults; off for LCM and DDIM).
+  LateGuidance late_guidance_for(const GenerateParams& p) const;
 
   const skel::Skeleton& skeleton() const;
   const phase::BodyParts& body_parts() const;

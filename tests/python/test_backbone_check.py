@@ -47,6 +47,11 @@ class RenoisedSamplerTests(unittest.TestCase):
         for rho in (0.0, 0.3, 1.0):
             out = renoised_flow_sample(exact, z0.clone(), 5, 2.5, rho, torch.Generator().manual_seed(2))
             torch.testing.assert_close(out, c, rtol=0, atol=1e-12)
+        # late guidance as the library's flow_sample has it (rho 0)
+        ref = flow_sample(v_fn, z0.clone(), num_steps=7, guidance=2.0, late_guidance=4.0, late_t=0.5)
+        late = renoised_flow_sample(v_fn, z0.clone(), 7, 2.0, 0.0, torch.Generator().manual_seed(1), (4.0, 0.5))
+        torch.testing.assert_close(late, ref, rtol=0, atol=1e-12)
+        self.assertGreater(float((late - euler).abs().max()), 1e-3)
 
 
 class ArgumentTests(unittest.TestCase):
@@ -56,7 +61,9 @@ class ArgumentTests(unittest.TestCase):
         from bpc_ref.backbone_check import main
         for argv, msg in ((["--guidance", "2.5,8"], "goes with --renoise"),
                           (["--renoise", "0", "--guidance", "2.5,x"], "comma-separated list"),
-                          (["--renoise", "0", "--guidance", "-1"], ">= 0")):
+                          (["--renoise", "0", "--guidance", "-1"], ">= 0"),
+                          (["--late", "8,0.6"], "goes with --renoise"),
+                          (["--renoise", "0", "--late", "8,1.5"], "T in [0, 1]")):
             err = io.StringIO()
             with self.assertRaises(SystemExit), contextlib.redirect_stderr(err):
                 main(argv + ["--model", "/nonexistent"])  # refused before the model is read

@@ -26,7 +26,8 @@
   sampler that re-noises each step's clean-latent prediction with a share rho of fresh noise
   (renoised_flow_sample; rho 0 = Euler): does the deterministic sampler lose the waves?
   With `--guidance G,...` the same from-noise measure is taken at each classifier-free guidance scale instead of the
-  model's flow_guidance (e.g. `--renoise 0 --guidance 2.5,5.5,8`: the deterministic sampler at three scales).
+  model's flow_guidance (e.g. `--renoise 0 --guidance 2.5,5.5,8`: the deterministic sampler at three scales);
+  `--late G,T` adds late guidance (CFG G at the steps with t <= T).
 
 With --run, the backbone's weights come from the run's checkpoint (flow.pt / denoiser.pt; finished or not) and the
 rest from --model, so a stage can be checked while it trains. Prints one JSON line.
@@ -173,14 +174,15 @@ def wave_return(m, cache="cache/motion", split="test", levels=WAVE_LEVELS, guida
     return {k: wave_summary(v, 2) for k, v in rows.items()}
 
 
-def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
+def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen, late=(1.0, 0.0)):
     """Flow sampling from noise in which each step re-noises the clean-latent prediction to the next time, with a
     share rho of fresh noise: z_s = (1 - s) x0 + s (sqrt(1 - rho) eps + sqrt(rho) n). rho 0 is Euler (the
-    library's sampler); rho > 0 is stochastic (a test of whether determinism loses the waves)."""
+    library's sampler); rho > 0 is stochastic (a test of whether determinism loses the waves). late = (scale, t):
+    the CFG scale of the steps at t <= late t (the library's late guidance; t 0 = off)."""
     ts = [1.0 - i / num_steps for i in range(num_steps + 1)]
     for t, s in zip(ts[:-1], ts[1:]):
         u, c = v_fn(z, t, False), v_fn(z, t, True)
-        v = u + guidance * (c - u)
+        v = u + (late[0] if t <= late[1] else guidance) * (c - u)
         x0, eps = z - t * v, z + (1 - t) * v
         if s == 0:
             return x0
@@ -190,7 +192,7 @@ def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen):
 
 
 @torch.no_grad()
-def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20, guidance=None):
+def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps=20, guidance=None, late=(1.0, 0.0)):
     """`--renoise`: for each rho, the test waves generated from noise with their captions (`seeds` per clip,
     renoised_flow_sample, CFG scale `guidance` or the model's flow_guidance), measured as wave_return measures them:
     {rho: {clips, fast_cm, hz, share_waving}}."""
@@ -216,7 +218,7 @@ def waves_from_noise(m, rhos, cache="cache/motion", split="test", seeds=2, steps
                 gen = torch.Generator().manual_seed(1000 * sd + i)
                 z = torch.randn((1, n, m.latent_mean.shape[1]), generator=gen).to(m.dtype)
                 z = renoised_flow_sample(lambda zz, t, cond: den(zz, torch.tensor([1000.0 * t], dtype=m.dtype),
-                                                                 emb if cond else zero), z, steps, g, rho, gen)
+                                                                 emb if cond else zero), z, steps, g, rho, gen, late)
                 y = m.vae.decode(z * m.latent_std[:n] + m.latent_mean[:n], frames)
                 v.append(fast_motion(recover_from_ric(y[0].double() * std + mean).numpy(), joints.index(hand)))
         out["rho=%g" % rho] = wave_summary(v, 3)
@@ -234,6 +236,8 @@ def main(argv=None):
     ap.add_argument("--waves", action="store_true", help="the wave-return measure instead (flow backbone)")
     ap.add_argument("--renoise", default=None, metavar="RHO,...",
                     help="instead: waves from noise with a stochastic flow sampler per rho (e.g. 0,0.3,0.7,1)")
+    ap.add_argument("--late", default=None, metavar="G,T",
+                    help="with --renoise: late guidance, CFG G at the steps with flow time t <= T (docs/pipeline.md)")
     ap.add_argument("--guidance", default=None, metavar="G,...",
                     help="with --renoise: measure at each of these CFG scales instead of the model's flow_guidance")
     args = ap.parse_args(argv)
@@ -247,6 +251,14 @@ def main(argv=None):
             ap.error("--renoise: a comma-separated list of numbers in [0, 1], got %r" % args.renoise)
         if not all(0.0 <= r <= 1.0 for r in rhos):
             ap.error("--renoise: every rho must be in [0, 1], got %r" % args.renoise)
+    late = (1.0, 0.0)
+    if args.late:
+        try:
+            late = tuple(float(x) for x in args.late.split(","))
+        except ValueError:
+            late = ()
+        if rhos is None or len(late) != 2 or not 0.0 <= late[1] <= 1.0:
+            ap.error("--late G,T goes with --renoise, T in [0, 1] (e.g. --renoise 0 --late 8,0.6), got %r" % args.late)
     scales = [None]
     if args.guidance:
         if rhos is None:
@@ -271,10 +283,10 @@ def main(argv=None):
         m.denoisers[args.backbone] = den
         out.update(run=args.run, step=ck["step"])
     if rhos is not None and args.guidance:
-        out.update(waves_from_noise={"guidance=%g" % g: waves_from_noise(m, rhos, args.cache, args.split, guidance=g)
-                                     for g in scales})
+        out.update(waves_from_noise={"guidance=%g" % g: waves_from_noise(m, rhos, args.cache, args.split, guidance=g,
+                                                                          late=late) for g in scales})
     elif rhos is not None:
-        out.update(waves_from_noise=waves_from_noise(m, rhos, args.cache, args.split))
+        out.update(waves_from_noise=waves_from_noise(m, rhos, args.cache, args.split, late=late))
     elif args.waves:
         out.update(wave_return=wave_return(m, args.cache, args.split))
     else:

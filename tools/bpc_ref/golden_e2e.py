@@ -8,7 +8,7 @@
 2. Runs tools/bpc_ref/pipeline.Model(double=True) on it and writes data/golden/e2e_*.npz (float64 outputs):
      e2e_embed     text embeddings (a known text, mixed case, one with an unknown word)
      e2e_samplers  normalised features of each sampler from the same seed (lcm 1 / 2 / 4 steps, and lcm 2 steps
-                   with w = 3, the model defaults: ddim 4 steps CFG 2.5, flow 4 steps CFG 2.0) + joint positions of lcm1
+                   with w = 3, the model defaults: ddim 4 steps CFG 2.5, flow 4 steps CFG 2.0, and flow with late guidance 5 for t <= 0.5) + joint positions of lcm1
      e2e_control   Phase ControlNet on a given manifold: lcm 2 steps strength 1, flow 3 steps strength 0.5
      e2e_phase     the edit round trip: generate -> extract_phase -> apply_edits -> manifold -> generate
      e2e_fpt       the time-invariant latent layout on the same weights: a copy of the model whose model.json
@@ -128,6 +128,7 @@ def goldens(model_dir, out_dir):
     s["out.lcm2_w3"] = f64(m.generate(emb, T, 7, "lcm", steps=2, guidance=3.0))
     s["out.ddim_default"] = f64(m.generate(emb, T, 7, "ddim"))
     s["out.flow_default"] = f64(m.generate(emb, T, 7, "flow"))
+    s["out.flow_late"] = f64(m.generate(emb, T, 7, "flow", late=(5.0, 0.5)))  # the last 2 of 4 steps at CFG 5
     s["out.lcm1_positions"] = f64(recover_from_ric(m.denormalise(torch.from_numpy(s["out.lcm1"]))).reshape(T, -1))
     files["e2e_samplers"] = s
 

@@ -103,15 +103,17 @@ class Model:
         return {k: v[0] for k, v in p.items()}
 
     @torch.no_grad()
-    def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None):
-        """emb [text_dim]; phase: manifold [n_frames, D] or None. Returns normalised features [T, nfeats]."""
+    def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None,
+                 late=None):
+        """emb [text_dim]; phase: manifold [n_frames, D] or None; late: flow's (late guidance, late t) or None (the
+        model's sampling.flow_late_guidance / flow_late_t). Returns normalised features [T, nfeats]."""
         n = self.vae.tokens_for(n_frames)
         control = None
         if phase is not None:
             if phase.shape[0] != n_frames:
                 raise ValueError("control phase has %d frames, generating %d" % (phase.shape[0], n_frames))
             control = self.control_embedding(sampler, phase)
-        z = self.sample_latent(emb, n, Rng(seed), sampler, steps, guidance, control, strength)
+        z = self.sample_latent(emb, n, Rng(seed), sampler, steps, guidance, control, strength, late=late)
         z = z * self.latent_std[:n] + self.latent_mean[:n]
         return self.vae.decode(z, n_frames)[0]
 
@@ -125,7 +127,7 @@ class Model:
 
     @torch.no_grad()
     def sample_latent(self, emb, n, rng, sampler="lcm", steps=None, guidance=None, control=None, strength=None,
-                      inpaint=None):
+                      inpaint=None, late=None):
         """One sampler run: z_T = rng.normal(n * latent_dim) [1, n, ld] (then LCM's re-noisings from the same rng)
         -> the normalised latent [1, n, ld]. control: from control_embedding (or None). inpaint = known [k, ld]
         (normalised latent): rows [0, k) of every denoiser input are `known` noised to the call's level with
@@ -172,8 +174,9 @@ class Model:
         elif sampler == "flow":
             g = s["flow_guidance"] if guidance is None else guidance
             scale = self.meta["schedule"]["flow_time_scale"]
+            lg, lt = late if late is not None else (s.get("flow_late_guidance", 1.0), s.get("flow_late_t", 0.0))
             z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero, level=t), z,
-                            steps or s["flow_steps"], g)
+                            steps or s["flow_steps"], g, late_guidance=lg, late_t=lt)
         else:
             raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
         if inpaint is not None and k > 0:

@@ -286,7 +286,9 @@ class Results:
         if self.has["denoiser_ddpm"]:
             specs.append(("ddim", f"DDIM, {s['ddim_steps']} steps, CFG {s['ddim_guidance']:g}", "ddim", False))
         if self.has["denoiser_flow"]:
-            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, CFG {s['flow_guidance']:g}", "flow", False))
+            late = (f", CFG {s['flow_late_guidance']:g} for t <= {s['flow_late_t']:g}"
+                    if s.get("flow_late_t", 0) > 0 else "")  # late guidance (docs/pipeline.md)
+            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, CFG {s['flow_guidance']:g}{late}", "flow", False))
             if self.has["controlnet_flow"] and self.has["phase_extractor"]:
                 specs.append(("flow_control", "Flow + phase control (real clip's phase)", "flow", True))
         self.rows1 = {}

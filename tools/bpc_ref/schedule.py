@@ -75,12 +75,15 @@ def lcm_sample(eps_fn, z, schedule, timesteps, noises=()):
     return z
 
 
-def flow_sample(v_fn, z, num_steps=10, guidance=5.0, t_start=1.0):
-    """Euler from t = t_start (1: noise) to t = 0 (data): z <- z + (t_next - t) v; CFG v = u + s (c - u).
-    v_fn(z, t, cond) gets t in [0, 1]. t_start < 1 continues from a partly noised z (backbone_check --waves)."""
+def flow_sample(v_fn, z, num_steps=10, guidance=5.0, t_start=1.0, late_guidance=1.0, late_t=0.0):
+    """Euler from t = t_start (1: noise) to t = 0 (data): z <- z + (t_next - t) v; CFG v = u + s (c - u) with
+    s = guidance, or late_guidance at the steps with t <= late_t (late guidance: the low-noise steps, where the fine
+    detail forms; late_t 0 = off; samplers.hpp LateGuidance). v_fn(z, t, cond) gets t in [0, 1]. t_start < 1
+    continues from a partly noised z (backbone_check --waves)."""
     ts = [t_start * (1.0 - i / num_steps) for i in range(num_steps + 1)]
     for t, t_next in zip(ts[:-1], ts[1:]):
+        g = late_guidance if t <= late_t else guidance
         v_c = v_fn(z, t, True)
-        v = v_c if guidance == 1.0 else (lambda u: u + guidance * (v_c - u))(v_fn(z, t, False))
+        v = v_c if g == 1.0 else (lambda u: u + g * (v_c - u))(v_fn(z, t, False))
         z = z + (t_next - t) * v
     return z

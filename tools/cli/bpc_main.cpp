@@ -112,6 +112,9 @@ const char* kGenerateUsage =
     "                     of the model: below)\n"
     "  --guidance X       lcm: the embedded guidance w; ddim / flow: the CFG scale (1 = no unconditional\n"
     "                     pass); any finite number (default: the model's, per sampler)\n"
+    "  --late-guidance X  flow: the CFG scale of the low-noise steps, flow time t <= --late-guidance-t\n"
+    "                     (where a motion's fine detail forms, e.g. a wave's oscillation; default: the model's)\n"
+    "  --late-guidance-t T  flow: where late guidance starts, 0 .. 1 (0 = off; default: the model's)\n"
     "  --control REF.bvh  a reference motion (Bandai skeleton, centimetres) whose phase controls the result\n"
     "  --edit EDIT        a phase edit (repeatable): part.K[.channel](*=|+=)value[@start:end[:blend]], K in\n"
     "                     A F (scale, *=) or S B (shift, +=); parts: left_up right_up left_low right_low trunk,\n"
@@ -201,7 +204,7 @@ bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
                                                "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix",
-                                               "--edit-mode"};
+                                               "--edit-mode", "--late-guidance", "--late-guidance-t"};
   static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
                                                "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
@@ -458,6 +461,8 @@ int cmd_generate(const Args& a) {
   if (auto v = get("--sampler")) p.sampler = bpc_cli::parse_sampler(*v);
   if (auto v = get("--steps")) p.steps = static_cast<int>(parse_int("--steps", *v, 1, 100000));
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
+  if (auto v = get("--late-guidance")) p.late_guidance = parse_double("--late-guidance", *v);
+  if (auto v = get("--late-guidance-t")) p.late_guidance_t = parse_double("--late-guidance-t", *v);
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
   p.foot_lock = !a.no_foot_lock;
   p.inpaint = !a.no_inpaint;
@@ -723,6 +728,8 @@ int cmd_inspect(const Args& a) {
   std::printf("defaults   lcm %d steps w %g, ddim %d steps cfg %g, flow %d steps cfg %g, control strength %g\n",
               d.lcm_steps, d.lcm_guidance, d.ddim_steps, d.ddim_guidance, d.flow_steps, d.flow_guidance,
               d.control_strength);
+  if (d.flow_late_t > 0)
+    std::printf("           flow late guidance: cfg %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
   std::printf("\n%-18s %-22s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
   std::int64_t bytes = 0, tensors = 0, params = 0;
   for (const auto& c : m.components()) {
@@ -766,8 +773,11 @@ int print_generate_help(int argc, char** argv) {
       std::printf("  lcm          steps %d (the model has %s), guidance w %g\n", d.lcm_steps, lcm.c_str(), d.lcm_guidance);
     if (m.has_sampler(bpc::SamplerKind::DDIM))
       std::printf("  ddim         steps %d (1 .. %d), CFG %g\n", d.ddim_steps, m.train_steps(), d.ddim_guidance);
-    if (m.has_sampler(bpc::SamplerKind::Flow))
+    if (m.has_sampler(bpc::SamplerKind::Flow)) {
       std::printf("  flow         steps %d (1 .. %d), CFG %g\n", d.flow_steps, bpc::kMaxFlowSteps, d.flow_guidance);
+      if (d.flow_late_t > 0)
+        std::printf("  flow late    CFG %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
+    }
     std::printf("  --strength   %g\n", d.control_strength);
   } catch (const bpc::Error& e) {
     std::printf("\n(no model loaded, so no model limits and defaults above: %s)\n", e.what());

@@ -154,20 +154,31 @@ void lcm_sample(Predict&& predict, Mat& z, const DDPMSchedule& schedule, const s
       scratch);
 }
 
+/// Late guidance of the flow sampler: the CFG scale of the steps at flow time t <= `until_t` (the low-noise end,
+/// where the fine detail of a motion forms, e.g. a wave's oscillation); `until_t` 0 = off (every step evaluates at
+/// t >= 1 / N > 0). docs/pipeline.md "Late guidance".
+struct LateGuidance {
+  double guidance = 1.0;
+  double until_t = 0.0;
+};
+
 /// Rectified-flow Euler from t = 1 (noise) to t = 0 (data) in num_steps uniform steps: t_i = 1 - i / N,
-/// z <- z + (t_{i+1} - t_i) v with CFG v = u + s (c - u) (no unconditional call when guidance == 1).
+/// z <- z + (t_{i+1} - t_i) v with CFG v = u + s (c - u) (no unconditional call when the step's scale is 1);
+/// the scale is `guidance`, or late.guidance at the steps with t_i <= late.until_t.
 /// The model gets t_i in [0, 1]. z holds the noise on entry and the sample on return.
 template <class Predict>
-void flow_sample(Predict&& predict, Mat& z, int num_steps = 10, double guidance = 5.0, SamplerScratch* scratch = nullptr) {
+void flow_sample(Predict&& predict, Mat& z, int num_steps = 10, double guidance = 5.0, SamplerScratch* scratch = nullptr,
+                 const LateGuidance& late = {}) {
   BPC_CHECK(num_steps >= 1, "flow: number of steps must be >= 1, got ", num_steps);
   SamplerScratch local;
   SamplerScratch& s = scratch ? *scratch : local;
   for (int i = 0; i < num_steps; ++i) {
     const double t = 1.0 - static_cast<double>(i) / num_steps;
     const double t_next = 1.0 - static_cast<double>(i + 1) / num_steps;
-    if (guidance != 1.0) {
+    const double scale = t <= late.until_t ? late.guidance : guidance;
+    if (scale != 1.0) {
       detail::predict_pair(predict, z, t, s, "flow");
-      detail::cfg_combine(s.pred_c, s.pred_u, guidance);
+      detail::cfg_combine(s.pred_c, s.pred_u, scale);
     } else {
       predict(static_cast<const Mat&>(z), t, true, s.pred_c);
       detail::check_pred(z, s.pred_c, "flow");
@@ -199,6 +210,7 @@ struct SamplerConfig {
   double guidance = 7.5;           ///< CFG scale for DDIM and flow (unused by LCM: w is embedded in the model)
   int steps_offset = 1;            ///< DDIM steps_offset
   std::vector<int> lcm_timesteps;  ///< LCM timesteps; empty = lcm_timesteps(num_steps)
+  LateGuidance late;               ///< flow: the CFG scale of the low-noise steps (off by default)
 };
 
 /// Runs the sampler of `cfg` on z (z_T in, sample out). `rng` supplies LCM's re-noising tensors (nullptr:
@@ -221,7 +233,7 @@ void sample(const SamplerConfig& cfg, Predict&& predict, Mat& z, const DDPMSched
       return;
     }
     case SamplerKind::Flow:
-      flow_sample(predict, z, cfg.num_steps, cfg.guidance, scratch);
+      flow_sample(predict, z, cfg.num_steps, cfg.guidance, scratch, cfg.late);
       return;
   }
 }
