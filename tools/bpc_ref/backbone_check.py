@@ -43,6 +43,7 @@ from . import train as T
 from .models import Denoiser
 from .pipeline import Model
 from .rng import Rng
+from .schedule import flow_scale
 
 TEXT = "a person walks forward"
 GAIT_HZ = (0.75, 1.125)
@@ -182,7 +183,7 @@ def renoised_flow_sample(v_fn, z, num_steps, guidance, rho, gen, late=(1.0, 0.0)
     ts = [1.0 - i / num_steps for i in range(num_steps + 1)]
     for t, s in zip(ts[:-1], ts[1:]):
         u, c = v_fn(z, t, False), v_fn(z, t, True)
-        v = u + (late[0] if t <= late[1] else guidance) * (c - u)
+        v = u + flow_scale(t, guidance, *late) * (c - u)
         x0, eps = z - t * v, z + (1 - t) * v
         if s == 0:
             return x0

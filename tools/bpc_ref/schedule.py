@@ -75,6 +75,11 @@ def lcm_sample(eps_fn, z, schedule, timesteps, noises=()):
     return z
 
 
+def flow_scale(t, guidance, late_guidance=1.0, late_t=0.0):
+    """The CFG scale of a flow step at time t: `guidance`, or `late_guidance` at t <= late_t (late guidance)."""
+    return late_guidance if t <= late_t else guidance
+
+
 def flow_sample(v_fn, z, num_steps=10, guidance=5.0, t_start=1.0, late_guidance=1.0, late_t=0.0):
     """Euler from t = t_start (1: noise) to t = 0 (data): z <- z + (t_next - t) v; CFG v = u + s (c - u) with
     s = guidance, or late_guidance at the steps with t <= late_t (late guidance: the low-noise steps, where the fine
@@ -82,7 +87,7 @@ def flow_sample(v_fn, z, num_steps=10, guidance=5.0, t_start=1.0, late_guidance=
     continues from a partly noised z (backbone_check --waves)."""
     ts = [t_start * (1.0 - i / num_steps) for i in range(num_steps + 1)]
     for t, t_next in zip(ts[:-1], ts[1:]):
-        g = late_guidance if t <= late_t else guidance
+        g = flow_scale(t, guidance, late_guidance, late_t)
         v_c = v_fn(z, t, True)
         v = v_c if g == 1.0 else (lambda u: u + g * (v_c - u))(v_fn(z, t, False))
         z = z + (t_next - t) * v

@@ -450,7 +450,7 @@ BACKBONES = ("ddpm", "lcm", "flow")
 def denoiser_cfg(cfg, guidance_dim=0, backbone="ddpm"):
     """The denoiser config of one backbone: `denoiser` (shared by the DDPM backbone and its LCM student, which
     starts from its weights) with `flow_denoiser`'s keys on top for the flow backbone, so that the flow backbone
-    can be larger than the other two (configs/shipped.json: d_model 192; docs/models.md "A larger flow backbone")."""
+    can be larger than the other two (e.g. d_model 192; docs/models.md "A larger flow backbone")."""
     if backbone not in BACKBONES:
         raise ValueError("backbone must be one of %s, got %r" % (BACKBONES, backbone))
     sizes = dict(cfg["denoiser"], **(cfg.get("flow_denoiser", {}) if backbone == "flow" else {}))
@@ -925,11 +925,9 @@ def stage_control(args, cfg, backbone_kind):
             refs = reference_phases(ext, data.feats, with_b)
             torch.save(refs, ref_cache)
     if backbone_kind == "lcm":
-        gdim = cfg["lcm"]["guidance_dim"]
-        backbone = Denoiser(denoiser_cfg(cfg, gdim))
+        backbone = Denoiser(denoiser_cfg(cfg, cfg["lcm"]["guidance_dim"], "lcm"))
         backbone.load_state_dict(load_final(args, "lcm")["modules"]["ema"])
     else:
-        gdim = 0
         backbone = Denoiser(denoiser_cfg(cfg, backbone="flow"))
         backbone.load_state_dict(load_final(args, "flow")["modules"]["flow"])
     backbone.eval()
