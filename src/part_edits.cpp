@@ -21,7 +21,7 @@ constexpr double kMinCycles = 2.0;  // cycles of a part in the motion for the pe
 // The part's frequency and the report's model-free measures read at most this many frames (20 s at 20 fps)
 // from the start of the edit's range: their spectrum grows with the square of the frames, and a long motion (up
 // to kMaxLongFrames) would take minutes. From the start, because an F edit's clock starts there: the edited
-// window then shows the same stretch of the motion as the unedited one, only faster or slower.
+// window then begins at the same frame of the motion as the unedited one (frequency_ratio matches their ends).
 constexpr int kAnalysisFrames = 400;
 
 // The skeleton motion of rows [start, start + n) of features f.
@@ -47,6 +47,29 @@ double mean_over(const std::set<std::string>& parts, Fn fn) {
     if (std::isfinite(v)) sum += v, ++n;
   }
   return n ? sum / n : kNaN;
+}
+
+// Model-free response of an F edit of one part: the ratio of the part's dominant frequencies in two windows that
+// hold the same stretch of the motion. The edited rows [a0, a0 + na) show the unedited rows [a0, a0 + nb) on the
+// edit's clock (x0.5: 400 edited frames show 200 unedited ones), so the ratio reads the retime itself, not how
+// the generated motion differs from one stretch to the next (the same-rows windows of a 2,000-frame walk read
+// x0.5 as 1.0-1.1 for 3 of 5 seeds). NaN when a window is too short for a spectrum (e.g. a frozen part, F x 0).
+double frequency_ratio(const Mat& unedited, const Mat& edited, const skel::Skeleton& s, const skel::PartEdit& pe,
+                       int a0, int an, const std::string& part) {
+  skel::PartEdit held = pe;
+  held.period = 0;  // the source time itself, not continued past the clip's end
+  const std::vector<double> tau = skel::detail::edit_clock(held, static_cast<int>(unedited.rows()));
+  const int last = a0 + an - 1;
+  int na = 0;
+  while (na < an && tau[static_cast<size_t>(a0 + na)] <= last) ++na;
+  if (na < phase::kResponseMinFrames) return kNaN;
+  const int nb = std::min(an, static_cast<int>(std::ceil(tau[static_cast<size_t>(a0 + na - 1)])) - a0 + 1);
+  if (nb < phase::kResponseMinFrames) return kNaN;
+  // the edited spectrum's band is the unedited one's on the edit's clock (a slow part slowed stays in band)
+  const double rate = (tau[static_cast<size_t>(a0 + na - 1)] - a0) / (na - 1);
+  return phase::response_detail::ratio(
+      phase::dominant_frequency(motion_of_rows(edited, s, a0, na), s, part, phase::kResponseMinHz * rate),
+      phase::dominant_frequency(motion_of_rows(unedited, s, a0, nb), s, part));
 }
 
 void check_kinematic_edit(const phase::PhaseEdit& e) {
@@ -134,7 +157,7 @@ Motion edit_motion(Context& ctx, const Motion& motion, const std::vector<phase::
     r.model_free = mean_over(names, [&](const std::string& p) {
       if (e.kind == 'A') return phase::response_detail::ratio(phase::part_amplitude(after, s, p), phase::part_amplitude(before, s, p));
       if (an < phase::kResponseMinFrames) return kNaN;
-      if (e.kind == 'F') return phase::response_detail::ratio(phase::dominant_frequency(after, s, p), phase::dominant_frequency(before, s, p));
+      if (e.kind == 'F') return frequency_ratio(f, edited, s, pe, a0, an, p);
       return phase::response_lag(after, before, s, p);
     });
     r.extractor = kNaN;

@@ -358,6 +358,7 @@ Model Model::load(const std::string& dir_in) {
               d.flow_late_t);
     BPC_CHECK(std::isfinite(d.flow_late_guidance) && std::abs(d.flow_late_guidance) <= std::numeric_limits<float>::max(),
               where, ": model.json sampling.flow_late_guidance must be finite, got ", d.flow_late_guidance);
+    d.flow_inpaint_ramp = s.int_in_or("flow_inpaint_ramp", d.flow_inpaint_ramp, 0, kMaxInpaintRamp);
   }
   BPC_CHECK(meta.has("vocabulary"), where, ": model.json has no 'vocabulary' (the text encoder's word list)");
   try {
@@ -539,6 +540,10 @@ LateGuidance Model::late_guidance_for(const GenerateParams& p) const {
   if (p.sampler != SamplerKind::Flow) return {};
   const auto& d = impl_->defaults;
   return {p.late_guidance ? *p.late_guidance : d.flow_late_guidance, p.late_guidance_t ? *p.late_guidance_t : d.flow_late_t};
+}
+int Model::inpaint_ramp_for(const GenerateParams& p) const {
+  if (p.inpaint_ramp) return *p.inpaint_ramp;
+  return p.sampler == SamplerKind::Flow ? impl_->defaults.flow_inpaint_ramp : 0;
 }
 double Model::guidance_for(const GenerateParams& p) const {
   if (p.guidance) return *p.guidance;
@@ -890,6 +895,9 @@ void Model::validate(const GenerateParams& p) const {
     BPC_CHECK(late.until_t >= 0.0 && late.until_t <= 1.0, "late guidance: the flow time it starts at must be in [0, 1], got ",
               late.until_t);
   }
+  if (p.inpaint_ramp)
+    BPC_CHECK(*p.inpaint_ramp >= 0 && *p.inpaint_ramp <= kMaxInpaintRamp, "inpaint_ramp must be in [0, ",
+              kMaxInpaintRamp, "] latent tokens, got ", *p.inpaint_ramp);
   if (!p.timeline.empty()) {
     // checked by plan_windows_checked
   } else if (p.embedding.size() != 0) {
@@ -959,9 +967,10 @@ namespace detail {
 // The latent tokens a window conditions on (latent inpainting): rows [0, n) of the window's latent are known
 // (`known`, normalised latent); at each sampler call they are replaced by `known` noised to the call's level
 // with the window's own initial noise `eps` (DDPM: sqrt(abar_t) x + sqrt(1 - abar_t) eps; flow:
-// (1 - t) x + t eps), and set to `known` after the last step.
+// (1 - t) x + t eps), and after the last step row i becomes w_i known + (1 - w_i) (the sampler's own row),
+// w_i = min(1, (n - i) / (ramp + 1)) (GenerateParams::inpaint_ramp; ramp 0: the known rows exactly).
 struct Inpaint {
-  int n = 0;
+  int n = 0, ramp = 0;
   Mat known, eps;
 };
 
@@ -1041,7 +1050,17 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
       flow_sample(predict, c.z, steps, guidance, &c.ss, model.late_guidance_for(p));
       break;
   }
-  if (inp && inp->n > 0) c.z.topRows(inp->n) = inp->known;
+  if (inp && inp->n > 0) {
+    // Why a ramp: the flow sampler's own rows follow the known ones closely, and a hard switch from the known
+    // rows to the generated ones is a step in the latent that decodes into a velocity jump at the seam.
+    for (int i = 0; i < inp->n; ++i) {
+      const float wk = std::min(1.0f, static_cast<float>(inp->n - i) / static_cast<float>(inp->ramp + 1));
+      if (wk >= 1.0f)
+        c.z.row(i) = inp->known.row(i);
+      else
+        c.z.row(i) = wk * inp->known.row(i) + (1.0f - wk) * c.z.row(i);
+    }
+  }
 }
 
 void check_finite_motion(const Motion& out, const Model& model, const GenerateParams& p, bool control) {
@@ -1114,6 +1133,7 @@ void generate_windowed_into_next(ContextImpl& c, const GenerateParams& p) {
     c.z.resize(nt, ld);
     rng.normal(c.z.data(), static_cast<size_t>(nt) * static_cast<size_t>(ld));
     inp.n = p.inpaint ? win.inpainted / G : 0;
+    inp.ramp = model.inpaint_ramp_for(p);
     if (inp.n > 0) {  // the known tokens, normalised with the window's rows of the latent statistics
       inp.known = (zg.middleRows(g0, inp.n) - m.vae.latent_mean().topRows(inp.n)).cwiseQuotient(
           m.vae.latent_std().topRows(inp.n));

@@ -101,6 +101,8 @@ else()
     "generate|--model|${_m}|--text|${_t}|--frames|12|--late-guidance|6|--out|${_o}/x.bvh")
   bpc_cli_test(late_guidance_t_range 1 "must be in \\[0, 1\\], got 2"
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--late-guidance-t|2|--out|${_o}/x.bvh")
+  bpc_cli_test(inpaint_ramp_range 2 "--inpaint-ramp 1001 is out of range \\[0, 1000\\]"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--inpaint-ramp|1001|--out|${_o}/x.bvh")
   bpc_cli_test(generate_control 0 "phase control"
     "generate|--model|${_m}|--text|${_t}|--control|${_ref}|--edit|right_arm.A*=1.5|--edit|legs.F*=0.5|--edit|right_arm.S+=0.125|--edit-mode|control|--strength|1|--out|${_o}/edited.bvh"
     -DUNCHANGED=${_ref} -DEXISTS=${_o}/edited.bvh)

@@ -221,9 +221,10 @@ TEST(KinematicEdit, ResponsesOnAKnownRhythm) {
 
 // A long (windowed) motion: the edit keeps its 2,000 frames and the rotations outside the legs, and its measures
 // read a bounded window (an unbounded spectrum over every frame took minutes at the 20,000-frame limit). The
-// measured slow-down is a median over 5 seeds: the model-free dominant frequency of one generated walk flips
-// between harmonics (an exact x0.5 retime read 0.27-1.60 over seeds 1-8 with this model, 0.43-1.98 with the
-// one before it), so a single seed tested the generated walk's regularity, not the edit.
+// report's slow-down compares windows holding the same stretch of the walk (frequency_ratio in
+// src/part_edits.cpp); with same-rows windows the stretches differed and an exact x0.5 read 0.46-1.10 over
+// seeds 1-5 (1.0-1.1 for three). The median over 5 seeds: one seed's walk may turn (its heading frame, which
+// the legs' clock does not move, mixes into the feet's trajectories) and read otherwise (1.37 for seed 4).
 TEST(KinematicEdit, LongMotionKeepsItsLengthAndTheOtherJoints) {
   const Model& model = shipped();
   const skel::Skeleton& s = model.skeleton();
@@ -254,5 +255,5 @@ TEST(KinematicEdit, LongMotionKeepsItsLengthAndTheOtherJoints) {
     return v[v.size() / 2];
   };
   EXPECT_GT(median(hz), 0.3);     // the walks step
-  EXPECT_LT(median(ratio), 0.8);  // slower steps in the analysed window
+  EXPECT_NEAR(median(ratio), 0.5, 0.1);  // the steps at half their rate
 }

@@ -585,6 +585,14 @@ TEST(Pipeline, WindowedMatchesPython) {
   p.text.clear();
   p.timeline = {{0, texts[1], {}}, {100, texts[2], {}}};
   check("lcm1_prefix_timeline_150", p);
+  // the inpaint ramp: of the 2 known tokens, the second keeps half of the sampler's own
+  p = params(SamplerKind::Flow, 3, 150, 4);
+  p.guidance = 2.0;
+  p.inpaint_ramp = 1;
+  check("flow3_ramp1_150", p);
+  const Mat ramped = ctx.generate_features(p).features_norm;
+  p.inpaint_ramp = 0;  // the hard replacement: another motion from the second window on
+  EXPECT_GT((ctx.generate_features(p).features_norm - ramped).cwiseAbs().maxCoeff(), 1e-4);
 }
 
 // Continuing a given motion: the result starts with the prefix, the first window inpaints its last tokens.
@@ -802,6 +810,11 @@ TEST(Pipeline, BadInputs) {
   expect_error([&] { ctx.generate(p); }, "must be in [0, 1], got 1.5");
   p.late_guidance_t = std::numeric_limits<double>::quiet_NaN();
   expect_error([&] { ctx.generate(p); }, "must be in [0, 1]");
+  p = params(SamplerKind::Flow, 2);
+  p.inpaint_ramp = -1;
+  expect_error([&] { ctx.generate(p); }, "inpaint_ramp must be in [0, 1000] latent tokens, got -1");
+  p.inpaint_ramp = kMaxInpaintRamp + 1;
+  expect_error([&] { ctx.generate(p); }, "inpaint_ramp must be in [0, 1000] latent tokens, got 1001");
   // Phase and edits.
   expect_error([&] { ctx.extract_phase(); }, "no motion generated yet");
   Mat bad = Mat::Zero(10, 257);
@@ -886,6 +899,8 @@ TEST(Pipeline, ModelJsonNumbersAreRangeChecked) {
        "sampling.flow_late_t must be in [0, 1], got 1.5"},
       {"late_g", [](nlohmann::json& j) { j["sampling"]["flow_late_guidance"] = 1e300; },
        "sampling.flow_late_guidance must be finite"},
+      {"ramp", [](nlohmann::json& j) { j["sampling"]["flow_inpaint_ramp"] = -2; },
+       "sampling.flow_inpaint_ramp: -2 is outside [0, 1000]"},
       {"vocab", [](nlohmann::json& j) { j.erase("vocabulary"); }, "model.json has no 'vocabulary'"},
       {"vocab_type", [](nlohmann::json& j) { j["vocabulary"] = 3; }, "vocabulary: expected an array of words"},
       {"dotdot", [](nlohmann::json& j) { j["components"]["vae"]["file"] = "../test_model/vae.npz"; },

@@ -77,6 +77,9 @@ struct ComponentInfo {
 
 /// The most frames one generation may have (windowed beyond the model's max_frames: GenerateParams).
 constexpr int kMaxLongFrames = 20000;
+/// The largest GenerateParams::inpaint_ramp (latent tokens; beyond a window's known tokens it only lowers every
+/// known token's weight further).
+constexpr int kMaxInpaintRamp = 1000;
 /// Default overlap of consecutive windows of a long motion, and default length of a timeline's transitions:
 /// 32 frames (1.6 s at 20 fps) as whole latent tokens, kDefaultOverlapFrames / frames_per_token of them (4
 /// tokens of 8 frames, 8 of 4); at most half a window; a transition: an even number, at least 2 tokens.
@@ -105,6 +108,8 @@ struct SamplingDefaults {
   /// flow: "flow_late_guidance" / "flow_late_t", the CFG scale of the steps at flow time t <= flow_late_t
   /// (LateGuidance; flow_late_t 0 = off, the default)
   double flow_late_guidance = 1.0, flow_late_t = 0.0;
+  /// flow: "flow_inpaint_ramp", GenerateParams::inpaint_ramp's default for the flow sampler (LCM / DDIM: 0)
+  int flow_inpaint_ramp = 0;
 };
 
 /// What to generate. Text or embedding; everything left empty takes the model's default.
@@ -123,6 +128,12 @@ struct GenerateParams {
   /// flow only: the CFG scale of the low-noise steps, t <= late_guidance_t (default: model.json flow_late_guidance
   /// / flow_late_t; late_guidance_t 0 turns it off). docs/pipeline.md "Late guidance".
   std::optional<double> late_guidance, late_guidance_t;
+  /// Windowed generation: after sampling, the last `inpaint_ramp` known (inpainted) latent tokens of a window
+  /// blend from the known latent into the sampler's own (token i of n known keeps min(1, (n - i) / (ramp + 1)) of
+  /// the known one), so the window's latent has no step where the known tokens end; 0 = every known token set
+  /// to the known latent. 0 .. kMaxInpaintRamp; default: model.json flow_inpaint_ramp for flow, 0 for LCM / DDIM.
+  /// docs/long_motion.md "The seam".
+  std::optional<int> inpaint_ramp;
   /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
@@ -181,7 +192,8 @@ struct PartEditReport {
   double applied = 1;     ///< A: the gain on the rotations' deviation; F: the clock rate; S: the shift in frames
   double part_hz = 0;     ///< the edited parts' model-free dominant frequency before the edit (Hz; 0 = none)
   /// Model-free response of the edited parts (joint positions): A: part_amplitude ratio; F: dominant-frequency
-  /// ratio; S: response_lag in cycles. NaN where undefined (a motionless part).
+  /// ratio of two windows holding the same stretch of the motion (the edited one on the edit's clock); S:
+  /// response_lag in cycles. NaN where undefined (a motionless part).
   double model_free = 0;
   /// The phase extractor's response of the edited parts (re-extracted): A: mean-A ratio; F: phase advance-rate
   /// ratio; S: mean phase shift in cycles. NaN without a phase extractor.
@@ -247,6 +259,9 @@ class Model {
   int steps_for(const GenerateParams& p) const;
   double guidance_for(const GenerateParams& p) const;
   /// The flow sampler's late guidance for `p` (p's fields, else the model's defaults; off for LCM and DDIM).
+  /// The inpaint ramp (tokens) a generation with `p` uses (GenerateParams::inpaint_ramp, else the model's
+  /// default for p.sampler).
+  int inpaint_ramp_for(const GenerateParams& p) const;
   LateGuidance late_guidance_for(const GenerateParams& p) const;
 
   const skel::Skeleton& skeleton() const;

@@ -32,6 +32,20 @@ class LongSummaryTests(unittest.TestCase):
         self.assertFalse(any(l.startswith("| speed m/s |") for l in lines))
         self.assertTrue(any(l.startswith("| foot Hz | 1.00 |") for l in lines))
 
+    def test_values_that_show_as_zero_are_left_out(self):
+        # a standing motion's skating: 0.003 cm/s in the single windows shows as "0"; 100 cm/s in the pieces
+        # would read as a ratio of 33,000
+        single, pieces = rows(1.0), rows(1.0)
+        for r in single:
+            r["skate"] = 0.003
+        for r in pieces:
+            r["skate"] = 100.0
+        lines = long_summary({"bow": {"flow": {"single": single, "pieces": [pieces]}}})
+        self.assertFalse(any(l.startswith("| skate cm/s |") for l in lines))
+        single[1]["skate"] = single[2]["skate"] = 2.0  # median 2 cm/s: shown, so a ratio
+        lines = long_summary({"bow": {"flow": {"single": single, "pieces": [pieces]}}})
+        self.assertTrue(any(l.startswith("| skate cm/s | 50.00 |") for l in lines))
+
 
 if __name__ == "__main__":
     unittest.main()

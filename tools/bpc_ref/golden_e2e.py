@@ -210,8 +210,8 @@ def _plan_array(plan):
 def goldens_windowed(m, out_dir):
     """e2e_windowed.npz: windowed generations (bpc_ref.windowed) on the fpt model `m` (64-frame windows of 16-frame
     tokens): one text over 150 frames (LCM 2 steps), a 3-segment timeline (flow 3 steps, guidance 2), DDIM 10
-    steps over 100 frames, a continuation of a 70-frame prefix (LCM 1 step) and the same prefix continued by a
-    2-segment timeline; each with its window plan [start, frames, overlap, inpainted, segment]. The outputs keep
+    steps over 100 frames, a continuation of a 70-frame prefix (LCM 1 step), the same prefix continued by a
+    2-segment timeline and one text with an inpaint ramp of 1 token (flow 3 steps); each with its window plan [start, frames, overlap, inpainted, segment]. The outputs keep
     every frame and every WINDOWED_COLUMN_STEP-th feature column (in.columns), to keep the file small."""
     from .windowed import generate_windowed
     embs = [m.embed(t) for t in TEXTS]
@@ -233,6 +233,7 @@ def goldens_windowed(m, out_dir):
     case("lcm1_prefix_150", embs=embs[1:2], n_frames=150, seed=11, sampler="lcm", steps=1, prefix=prefix.double())
     case("lcm1_prefix_timeline_150", embs=embs[1:], n_frames=150, seed=11, sampler="lcm", steps=1,
          prefix=prefix.double(), starts=[0, 100])
+    case("flow3_ramp1_150", embs=embs[:1], n_frames=150, seed=4, sampler="flow", steps=3, guidance=2.0, inpaint_ramp=1)
     path = os.path.join(out_dir, "e2e_windowed.npz")
     np.savez_compressed(path, **arrays)
     print("wrote %s (%.1f KB)" % (path, os.path.getsize(path) / 1e3))

@@ -29,6 +29,12 @@ def _load(module, path, extra=()):
     return out
 
 
+def inpaint_weights(n: int, ramp: int):
+    """Weight of the known latent in each of a window's n known tokens after sampling: min(1, (n - i) / (ramp + 1))
+    for token i, so the last `ramp` known tokens blend into the sampler's own (C++: pipeline.cpp, Inpaint)."""
+    return [min(1.0, (n - i) / (ramp + 1.0)) for i in range(n)]
+
+
 class Model:
     """All components of an exported model, in float64 when double=True (golden references)."""
 
@@ -127,12 +133,13 @@ class Model:
 
     @torch.no_grad()
     def sample_latent(self, emb, n, rng, sampler="lcm", steps=None, guidance=None, control=None, strength=None,
-                      inpaint=None, late=None):
+                      inpaint=None, late=None, inpaint_ramp=0):
         """One sampler run: z_T = rng.normal(n * latent_dim) [1, n, ld] (then LCM's re-noisings from the same rng)
         -> the normalised latent [1, n, ld]. control: from control_embedding (or None). inpaint = known [k, ld]
         (normalised latent): rows [0, k) of every denoiser input are `known` noised to the call's level with
         eps = z_T's rows [0, k) (DDPM: sqrt(abar_t) known + sqrt(1 - abar_t) eps; flow: (1 - t) known + t eps),
-        and `known` after the last step (the windowed generation's latent inpainting)."""
+        and after the last step row i becomes w_i known + (1 - w_i) (the sampler's own row), w_i =
+        inpaint_weights(k, inpaint_ramp)[i] (the windowed generation's latent inpainting; ramp 0: `known`)."""
         s = self.meta["sampling"]
         ld = self.vae.cfg["latent_dim"]
         z = torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld)
@@ -181,7 +188,8 @@ class Model:
             raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
         if inpaint is not None and k > 0:
             z = z.clone()
-            z[0, :k] = known
+            wk = torch.tensor(inpaint_weights(k, inpaint_ramp), dtype=self.dtype)[:, None]
+            z[0, :k] = wk * known + (1.0 - wk) * z[0, :k]
         return z
 
     def denormalise(self, feats_norm):

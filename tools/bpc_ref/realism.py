@@ -269,9 +269,10 @@ def long_summary(report):
 
 def long_ratio(d, key):
     """Median over the long motion's pieces / median over the single windows of one label x sampler (NaN when
-    either is undefined or the single windows' is 0)."""
+    either is undefined or the single windows' is below one unit of the table's last digit, RESOLUTION: the
+    ratio of two values that show as 0, e.g. a standing motion's skating, is noise)."""
     a, b = med([r for p in d["pieces"] for r in p], key), med(d["single"], key)
-    return a / b if np.isfinite(a) and np.isfinite(b) and abs(b) > 1e-9 else float("nan")
+    return a / b if np.isfinite(a) and np.isfinite(b) and abs(b) >= RESOLUTION[key] else float("nan")
 
 
 def med(rows, key):
@@ -333,6 +334,7 @@ def run(args):
 COLS = [("speed", "speed m/s", "%.2f"), ("foot_hz", "foot Hz", "%.2f"), ("foot_amp", "foot amp cm", "%.1f"),
         ("hand_hz", "hand Hz", "%.2f"), ("hand_amp", "hand amp cm", "%.1f"), ("planted", "planted", "%.2f"),
         ("skate", "skate cm/s", "%.0f"), ("penetration", "penetr. cm", "%.1f"), ("jitter", "jitter m/s^3", "%.0f")]
+RESOLUTION = {k: 10.0 ** -int(fmt[2]) for k, _, fmt in COLS}  # one unit of the last digit shown ("%.2f" -> 0.01)
 
 
 def render(report, args):

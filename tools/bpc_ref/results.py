@@ -847,7 +847,7 @@ class Results:
             if rel:
                 med = float(np.median(rel))
                 line = (f"{fig_label(smp)} edit sensitivity: an edit of one part changes that part's velocity by "
-                        f"{100 * med:.2g} % (median over parts and edits) of what a new seed changes.")
+                        f"{100 * med:.0f} % (median over parts and edits) of what a new seed changes.")
                 if med < 0.05:
                     line += (" **The edits barely reach the output: the Phase ControlNet of this model responds "
                              "to the control being present (the rows with and without control differ) but "

@@ -79,10 +79,14 @@ def plan_windows(n: int, frames_per_token: int, max_frames: int, starts: Optiona
 @torch.no_grad()
 def generate_windowed(model, embs, n_frames: int, seed: int, sampler: str = "lcm", steps=None, guidance=None,
                       starts: Optional[List[int]] = None, prefix=None, inpaint: bool = True, overlap_frames: int = 0,
-                      transition_frames: int = 0):
+                      transition_frames: int = 0, inpaint_ramp: Optional[int] = None):
     """model: bpc_ref.pipeline.Model with a time-invariant latent; embs: one text embedding [text_dim] per
-    segment (one without a timeline); prefix: unnormalised features [P, nfeats] to continue (or None).
-    Returns (normalised features [n_frames, nfeats], the window plan)."""
+    segment (one without a timeline); prefix: unnormalised features [P, nfeats] to continue (or None);
+    inpaint_ramp: known latent tokens blended into the sampler's own at the end of each window's sampling
+    (Model.sample_latent; None = the model's default for the sampler, model.json sampling.flow_inpaint_ramp
+    for flow, 0 otherwise). Returns (normalised features [n_frames, nfeats], the window plan)."""
+    if inpaint_ramp is None:
+        inpaint_ramp = model.meta["sampling"].get("flow_inpaint_ramp", 0) if sampler == "flow" else 0
     G = model.vae.fpt
     if G <= 0:
         raise ValueError("windowed generation needs a time-invariant latent (vae frames_per_token > 0)")
@@ -105,7 +109,7 @@ def generate_windowed(model, embs, n_frames: int, seed: int, sampler: str = "lcm
         if n_known > 0:  # normalised with the window's rows of the latent statistics
             known = (zg[g0:g0 + n_known] - model.latent_mean[:n_known]) / model.latent_std[:n_known]
         z = model.sample_latent(embs[w.segment], nt, Rng(window_seed(seed, k)), sampler, steps, guidance,
-                                inpaint=known)[0]
+                                inpaint=known, inpaint_ramp=inpaint_ramp)[0]
         z = z * model.latent_std[:nt] + model.latent_mean[:nt]
         zg[g0:g0 + nt] = z
         f = model.vae.decode(z[None], w.frames)[0]

@@ -100,6 +100,8 @@ const char* kGenerateUsage =
     "  --transition T     length of a timeline's transitions, centred on each start (default 32 frames; an\n"
     "                     even number of tokens; each segment must be at least this long)\n"
     "  --no-inpaint       windowed generation: windows independent, only cross-faded (a baseline)\n"
+    "  --inpaint-ramp N   windowed generation: the last N known latent tokens of a window blend into the\n"
+    "                     sampler's own (0 = the known latent exactly; default: the model's, per sampler)\n"
     "  --no-split         keep a text with 'then' as one text (default: 'walks forward and then waves' is a\n"
     "                     timeline of its parts, equally long; without --frames 5 s each)\n"
     "  --prefix REF.bvh   continue this motion (Bandai skeleton, centimetres): the result starts with it and goes\n"
@@ -204,7 +206,8 @@ bool takes_value(const std::string& cmd, const std::string& flag) {
   static const std::vector<std::string> gen = {"--text", "--frames", "--seed", "--sampler", "--steps", "--guidance",
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
                                                "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix",
-                                               "--edit-mode", "--late-guidance", "--late-guidance-t"};
+                                               "--edit-mode", "--late-guidance", "--late-guidance-t",
+                                               "--inpaint-ramp"};
   static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
                                                "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
@@ -466,6 +469,8 @@ int cmd_generate(const Args& a) {
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
   p.foot_lock = !a.no_foot_lock;
   p.inpaint = !a.no_inpaint;
+  if (auto v = get("--inpaint-ramp"))
+    p.inpaint_ramp = static_cast<int>(parse_int("--inpaint-ramp", *v, 0, bpc::kMaxInpaintRamp));
   std::vector<bpc::phase::PhaseEdit> edits;
   for (const auto& e : a.edits) edits.push_back(bpc::phase::parse_edit(e));  // unknown part etc.: bpc::Error
   if (control) require_file(*control, "control BVH");
@@ -730,6 +735,8 @@ int cmd_inspect(const Args& a) {
               d.control_strength);
   if (d.flow_late_t > 0)
     std::printf("           flow late guidance: cfg %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
+  if (d.flow_inpaint_ramp > 0)
+    std::printf("           flow inpaint ramp: %d latent tokens\n", d.flow_inpaint_ramp);
   std::printf("\n%-18s %-22s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
   std::int64_t bytes = 0, tensors = 0, params = 0;
   for (const auto& c : m.components()) {
@@ -777,6 +784,7 @@ int print_generate_help(int argc, char** argv) {
       std::printf("  flow         steps %d (1 .. %d), CFG %g\n", d.flow_steps, bpc::kMaxFlowSteps, d.flow_guidance);
       if (d.flow_late_t > 0)
         std::printf("  flow late    CFG %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
+      if (d.flow_inpaint_ramp > 0) std::printf("  flow ramp    %d known latent tokens (--inpaint-ramp)\n", d.flow_inpaint_ramp);
     }
     std::printf("  --strength   %g\n", d.control_strength);
   } catch (const bpc::Error& e) {
