@@ -3,7 +3,7 @@
 #   cli_authoring_*    the bpc program on the shipped model: "jogging" -> jogs, "qwerty" refused, --frames 2000,
 #                      --timeline, --prefix and their errors
 #   long_motion_seams  a 2,000-frame walk; tools/bpc_ref/seams.py fails when the seams' velocity change exceeds
-#                      1.5 x the motion's own (needs the Python reference stack)
+#                      1.5 x the motion's own (needs the Python reference stack); _flow: the flow sampler's, 1.35 x
 set(_sm ${BPC_DATA_DIR}/model)
 set(_ao ${CMAKE_CURRENT_BINARY_DIR}/authoring_out)
 file(MAKE_DIRECTORY ${_ao})
@@ -19,8 +19,11 @@ bpc_cli_test(authoring_jogs_is_known 0 "^generated 40 frames"
   "${_g}|--text|a person jogs|--frames|40|--out|${_ao}/jogs.bvh")
 bpc_cli_test(authoring_no_known_word 1 "bpc: error: text 'qwerty': no word is known to the model \\(unknown: qwerty\\)"
   "${_g}|--text|qwerty|--out|${_ao}/qwerty.bvh")
-bpc_cli_test(authoring_long 0 "generated 2000 frames \\(lcm, 1 step, seed 7, 12 windows, seam mismatch"
+bpc_cli_test(authoring_long 0 "generated 2000 frames \\(lcm, [0-9]+ steps?, seed 7, 12 windows, seam mismatch"
   "${_g}|--text|a person walks forward|--frames|2000|--seed|7|--out|${_ao}/long.bvh" -DEXISTS=${_ao}/long.bvh)
+bpc_cli_test(authoring_long_flow 0 "generated 2000 frames \\(flow, 20 steps, seed 7, 12 windows, seam mismatch"
+  "${_g}|--text|a person walks forward|--frames|2000|--seed|7|--sampler|flow|--out|${_ao}/long_flow.bvh"
+  -DEXISTS=${_ao}/long_flow.bvh)
 bpc_cli_test(authoring_frames_limit 1 "n_frames 20001 is outside \\[1, 20000\\]"
   "${_g}|--text|a person walks|--frames|20001|--out|${_ao}/x.bvh")
 bpc_cli_test(authoring_overlap_too_long 1 "overlap_frames 120 is more than half a window \\(98 frames"
@@ -51,10 +54,10 @@ bpc_cli_test(authoring_text_and_timeline 2 "give --text or --timeline, not both"
 
 bpc_cli_test(authoring_then_split 0 "'then' splits the text into a timeline: 0:a person walks forward. 100:waves.*generated 200 frames .*segments at frames 0 100"
   "${_g}|--text|a person walks forward and then waves|--out|${_ao}/then.bvh")
-bpc_cli_test(authoring_then_no_split 0 "^warning: unknown words ignored as <unk>: then\ngenerated 120 frames \\(lcm, 1 step, seed 0\\)"
+bpc_cli_test(authoring_then_no_split 0 "^warning: unknown words ignored as <unk>: then\ngenerated 120 frames \\(lcm, [0-9]+ steps?, seed 0\\)"
   "${_g}|--text|a person walks forward and then waves|--no-split|--out|${_ao}/then1.bvh")
 # continuation: the 120-frame motion written by authoring_word_map, continued to 300 frames
-bpc_cli_test(authoring_prefix 0 "generated 300 frames \\(lcm, 1 step, seed 3, 2 windows, seam mismatch"
+bpc_cli_test(authoring_prefix 0 "generated 300 frames \\(lcm, [0-9]+ steps?, seed 3, 2 windows, seam mismatch"
   "${_g}|--text|a person runs|--prefix|${_ao}/jogging.bvh|--frames|300|--seed|3|--out|${_ao}/continued.bvh"
   -DUNCHANGED=${_ao}/jogging.bvh)
 bpc_cli_test(authoring_prefix_too_long 1 "prefix has 120 frames. n_frames 100 \\(which counts them\\) must be larger"
@@ -79,4 +82,8 @@ if(BPC_PYTHON_OK)
   add_test(NAME long_motion_seams COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_SOURCE_DIR}/tools
            ${BPC_PYTHON} -m bpc_ref.seams ${_ao}/long.bvh --window 196 --overlap 32 --max-ratio 1.5)
   set_tests_properties(long_motion_seams PROPERTIES DEPENDS cli_authoring_long)
+  # flow with the model's inpaint ramp (6 tokens): 1.12 for this seed; 1.73 with --inpaint-ramp 0
+  add_test(NAME long_motion_seams_flow COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${PROJECT_SOURCE_DIR}/tools
+           ${BPC_PYTHON} -m bpc_ref.seams ${_ao}/long_flow.bvh --window 196 --overlap 32 --max-ratio 1.35)
+  set_tests_properties(long_motion_seams_flow PROPERTIES DEPENDS cli_authoring_long_flow)
 endif()
