@@ -259,10 +259,10 @@ class Model {
   int steps_for(const GenerateParams& p) const;
   double guidance_for(const GenerateParams& p) const;
   /// The flow sampler's late guidance for `p` (p's fields, else the model's defaults; off for LCM and DDIM).
+  LateGuidance late_guidance_for(const GenerateParams& p) const;
   /// The inpaint ramp (tokens) a generation with `p` uses (GenerateParams::inpaint_ramp, else the model's
   /// default for p.sampler).
   int inpaint_ramp_for(const GenerateParams& p) const;
-  LateGuidance late_guidance_for(const GenerateParams& p) const;
 
   const skel::Skeleton& skeleton() const;
   const phase::BodyParts& body_parts() const;
