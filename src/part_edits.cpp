@@ -53,12 +53,10 @@ double mean_over(const std::set<std::string>& parts, Fn fn) {
 // hold the same stretch of the motion. The edited rows [a0, a0 + na) show the unedited rows [a0, a0 + nb) on the
 // edit's clock (x0.5: 400 edited frames show 200 unedited ones), so the ratio reads the retime itself, not how
 // the generated motion differs from one stretch to the next (the same-rows windows of a 2,000-frame walk read
-// x0.5 as 1.0-1.1 for 3 of 5 seeds). NaN when a window is too short for a spectrum (e.g. a frozen part, F x 0).
-double frequency_ratio(const Mat& unedited, const Mat& edited, const skel::Skeleton& s, const skel::PartEdit& pe,
+// x0.5 as 1.0-1.1 for 3 of 5 seeds). `tau`: the edit's clock held at the clip's ends (source_clock). NaN when a
+// window is too short for a spectrum (e.g. a frozen part, F x 0).
+double frequency_ratio(const Mat& unedited, const Mat& edited, const skel::Skeleton& s, const std::vector<double>& tau,
                        int a0, int an, const std::string& part) {
-  skel::PartEdit held = pe;
-  held.period = 0;  // the source time itself, not continued past the clip's end
-  const std::vector<double> tau = skel::detail::edit_clock(held, static_cast<int>(unedited.rows()));
   const int last = a0 + an - 1;
   int na = 0;
   while (na < an && tau[static_cast<size_t>(a0 + na)] <= last) ++na;
@@ -70,6 +68,12 @@ double frequency_ratio(const Mat& unedited, const Mat& edited, const skel::Skele
   return phase::response_detail::ratio(
       phase::dominant_frequency(motion_of_rows(edited, s, a0, na), s, part, phase::kResponseMinHz * rate),
       phase::dominant_frequency(motion_of_rows(unedited, s, a0, nb), s, part));
+}
+
+// The source time of an F / S edit's clock per output frame, not continued periodically past the clip's end.
+std::vector<double> source_clock(skel::PartEdit pe, int T) {
+  pe.period = 0;
+  return skel::detail::edit_clock(pe, T);
 }
 
 void check_kinematic_edit(const phase::PhaseEdit& e) {
@@ -154,10 +158,11 @@ Motion edit_motion(Context& ctx, const Motion& motion, const std::vector<phase::
     r.applied = pe.value;
     // the response, for the report
     const skel::Motion after = motion_of_rows(edited, s, a0, an);
+    const std::vector<double> tau = e.kind == 'F' ? source_clock(pe, T) : std::vector<double>();
     r.model_free = mean_over(names, [&](const std::string& p) {
       if (e.kind == 'A') return phase::response_detail::ratio(phase::part_amplitude(after, s, p), phase::part_amplitude(before, s, p));
       if (an < phase::kResponseMinFrames) return kNaN;
-      if (e.kind == 'F') return frequency_ratio(f, edited, s, pe, a0, an, p);
+      if (e.kind == 'F') return frequency_ratio(f, edited, s, tau, a0, an, p);
       return phase::response_lag(after, before, s, p);
     });
     r.extractor = kNaN;

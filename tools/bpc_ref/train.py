@@ -450,7 +450,7 @@ BACKBONES = ("ddpm", "lcm", "flow")
 def denoiser_cfg(cfg, guidance_dim=0, backbone="ddpm"):
     """The denoiser config of one backbone: `denoiser` (shared by the DDPM backbone and its LCM student, which
     starts from its weights) with `flow_denoiser`'s keys on top for the flow backbone, so that the flow backbone
-    can be larger than the other two (e.g. d_model 192; docs/models.md "A larger flow backbone")."""
+    can be larger than the other two (configs/shipped.json: d_model 192; docs/models.md "A larger flow backbone")."""
     if backbone not in BACKBONES:
         raise ValueError("backbone must be one of %s, got %r" % (BACKBONES, backbone))
     sizes = dict(cfg["denoiser"], **(cfg.get("flow_denoiser", {}) if backbone == "flow" else {}))
