@@ -9,16 +9,20 @@
 namespace bpc_bench {
 
 // kChains independent accumulator chains kept in registers (a[i] = a[i] * b + c): enough to cover the FMA
-// latency on every FMA port, so the loop issues one FMA per port per cycle; no memory traffic. AVX-512 under
-// __AVX512F__ (16 floats per FMA), else AVX2 + FMA (8), else scalar (the compiler's choice). 2 FLOP per lane.
-inline constexpr int kChains = 16;
+// latency on every FMA port (2 ports x 4-5 cycles), so the loop issues one FMA per port per cycle; no memory
+// traffic. AVX-512 under __AVX512F__ (16 floats per FMA; 16 chains of the 32 registers), else AVX2 + FMA (8;
+// 12 chains: with b and c, 14 of the 16 ymm registers; 16 chains spilled and measured 15 % below what bpc's
+// GEMM then reached), else scalar (the compiler's choice). 2 FLOP per lane.
 #if defined(__AVX512F__)
+inline constexpr int kChains = 16;
 inline constexpr int kLanes = 16;
 inline const char* const kFmaIsa = "AVX-512";
 #elif defined(__AVX2__) && defined(__FMA__)
+inline constexpr int kChains = 12;
 inline constexpr int kLanes = 8;
 inline const char* const kFmaIsa = "AVX2 FMA";
 #else
+inline constexpr int kChains = 16;
 inline constexpr int kLanes = 1;
 inline const char* const kFmaIsa = "scalar";
 #endif

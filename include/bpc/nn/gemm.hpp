@@ -134,25 +134,28 @@ inline void finish_row(float* y, const float* v, int n, Epilogue ep) {
   }
 }
 
-#if defined(__AVX512F__)
-// gelu_span_'s formula on one packet in registers: the same Eigen operations in the same order (Eigen's erf
-// is generic_fast_erf_float on packets and scalars alike), without storing the tile's row and reading it back
-// through an Eigen map of 32 floats (that round trip made the fused GELU cost ~2.5x a whole-array gelu_; the
-// decoder stack is 2-18 % faster without it, measured in alternating runs).
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+// gelu_span_'s formula on one packet (__m512 / Packet16f or __m256 / Packet8f) in registers: the same Eigen
+// operations in the same order (Eigen's erf is generic_fast_erf_float on packets and scalars alike), without
+// storing the tile's row and reading it back through an Eigen map (that round trip made the fused GELU cost
+// ~2.5x a whole-array gelu_; the decoder stack is 2-18 % faster without it, measured in alternating runs).
 // (GCC 12 warns "__Y is used uninitialized" inside _mm512_min_ps / _mm512_max_ps: its own _mm512_undefined_ps.)
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
-inline __m512 gelu_ps(__m512 v) {
+template <class Packet>
+inline Packet gelu_ps(Packet v) {
   using namespace Eigen::internal;
-  const __m512 e = generic_fast_erf_float(pmul(v, pset1<Packet16f>(static_cast<float>(M_SQRT1_2))));
-  return pmul(pmul(pset1<Packet16f>(0.5f), v), padd(pset1<Packet16f>(1.0f), e));
+  const Packet e = generic_fast_erf_float(pmul(v, pset1<Packet>(static_cast<float>(M_SQRT1_2))));
+  return pmul(pmul(pset1<Packet>(0.5f), v), padd(pset1<Packet>(1.0f), e));
 }
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+#endif
 
+#if defined(__AVX512F__)
 // rows x 32 tile: y[i, c0 .. c0 + nc) for rows r0 .. r0 + ROWS of the left operand, panel `b`.
 template <int ROWS>
 void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc, float* y,
@@ -190,31 +193,53 @@ void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std:
   }
 }
 #elif defined(__AVX2__) && defined(__FMA__)
-// rows x 16 tile (AVX2): as above with ymm registers; edge columns go through a stack row.
+// rows x 16 tile (AVX2): as above with ymm registers; the bias and the edge columns through masked loads and
+// stores, GELU in registers. The K loop runs in avx2_k_loop on its own local copies of the accumulators: written inline in
+// tile(), GCC 12 kept the accumulator arrays in memory and stored all 12 of them on every k step (found in
+// its assembly), which capped the kernel at one FMA per cycle, half this ISA's rate.
+inline __m256i avx2_lane_mask(int n) {  // lanes 0 .. n-1 set (n in 0..8)
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), lane);
+}
+// acc{0,1}[i] += sum_k a[i, k] b[k, 0..16) over one left operand; advances b past its k panel rows.
+template <int ROWS>
+__attribute__((always_inline)) inline void avx2_k_loop(const float* a, std::int64_t ld, std::int64_t k,
+                                                       const float*& b, __m256 (&acc0)[ROWS],
+                                                       __m256 (&acc1)[ROWS]) {
+  __m256 c0[ROWS], c1[ROWS];
+  for (int i = 0; i < ROWS; ++i) c0[i] = acc0[i], c1[i] = acc1[i];
+  for (std::int64_t kk = 0; kk < k; ++kk, b += 16) {
+    const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
+    for (int i = 0; i < ROWS; ++i) {
+      const __m256 ai = _mm256_broadcast_ss(a + i * ld + kk);
+      c0[i] = _mm256_fmadd_ps(ai, b0, c0[i]);
+      c1[i] = _mm256_fmadd_ps(ai, b1, c1[i]);
+    }
+  }
+  for (int i = 0; i < ROWS; ++i) acc0[i] = c0[i], acc1[i] = c1[i];
+}
 template <int ROWS>
 void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std::int64_t c0, int nc, float* y,
           std::int64_t ldy, Epilogue ep) {
   __m256 acc0[ROWS], acc1[ROWS];
   for (int i = 0; i < ROWS; ++i) acc0[i] = acc1[i] = _mm256_setzero_ps();
-  for (int s = 0; s < x.parts; ++s) {
-    const float* a = x.part[s].a + r0 * x.part[s].ld;
-    const std::int64_t ld = x.part[s].ld, k = x.part[s].k;
-    for (std::int64_t kk = 0; kk < k; ++kk, b += 16) {
-      const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
-      for (int i = 0; i < ROWS; ++i) {
-        const __m256 ai = _mm256_broadcast_ss(a + i * ld + kk);
-        acc0[i] = _mm256_fmadd_ps(ai, b0, acc0[i]);
-        acc1[i] = _mm256_fmadd_ps(ai, b1, acc1[i]);
-      }
-    }
-  }
-  alignas(32) float bias_row[16] = {}, v[16];
-  if (bias) std::copy(bias + c0, bias + c0 + nc, bias_row);
-  const __m256 bias0 = _mm256_load_ps(bias_row), bias1 = _mm256_load_ps(bias_row + 8);
+  for (int s = 0; s < x.parts; ++s)
+    avx2_k_loop<ROWS>(x.part[s].a + r0 * x.part[s].ld, x.part[s].ld, x.part[s].k, b, acc0, acc1);
+  const __m256i m0 = avx2_lane_mask(std::min(nc, 8)), m1 = avx2_lane_mask(std::max(0, nc - 8));
+  const __m256 bias0 = bias ? _mm256_maskload_ps(bias + c0, m0) : _mm256_setzero_ps();
+  const __m256 bias1 = bias ? _mm256_maskload_ps(bias + c0 + 8, m1) : _mm256_setzero_ps();
   for (int i = 0; i < ROWS; ++i) {
-    _mm256_store_ps(v, _mm256_add_ps(acc0[i], bias0));
-    _mm256_store_ps(v + 8, _mm256_add_ps(acc1[i], bias1));
-    finish_row(y + (r0 + i) * ldy + c0, v, nc, ep);
+    float* yr = y + (r0 + i) * ldy + c0;
+    __m256 v0 = _mm256_add_ps(acc0[i], bias0), v1 = _mm256_add_ps(acc1[i], bias1);
+    if (ep == Epilogue::kGelu) {
+      v0 = gelu_ps(v0);
+      v1 = gelu_ps(v1);
+    } else if (ep == Epilogue::kAdd) {
+      v0 = _mm256_add_ps(_mm256_maskload_ps(yr, m0), v0);
+      v1 = _mm256_add_ps(_mm256_maskload_ps(yr + 8, m1), v1);
+    }
+    _mm256_maskstore_ps(yr, m0, v0);
+    _mm256_maskstore_ps(yr + 8, m1, v1);
   }
 }
 #else
@@ -271,13 +296,24 @@ struct Job {
   }
   // Share tid of nt of the tiles: a contiguous range of panels when there are few row blocks (the 18-token
   // denoiser's 2 blocks could not feed 2 threads evenly), of row blocks otherwise (the 196-frame decoder).
+  // By rows, the panels go in groups of about kGroupBytes: each row block runs the group's panels (its rows
+  // stay in L1), and the group stays in L2 across the row blocks, so B streams from L3 once per group instead
+  // of once per row block (a 256 x 1024 weight is 1 MB, twice a Zen 3 core's L2).
   void share(int tid, int nt) const {
     const std::int64_t nb = blocks(), np = panels();
     const bool by_rows = nb >= 4 * nt;
     const std::int64_t units = by_rows ? nb : np, u0 = tid * units / nt, u1 = (tid + 1) * units / nt;
-    for (std::int64_t rb = by_rows ? u0 : 0; rb < (by_rows ? u1 : nb); ++rb)
-      for (std::int64_t p = by_rows ? 0 : u0; p < (by_rows ? np : u1); ++p) tile(rb, p);
+    if (!by_rows) {
+      for (std::int64_t rb = 0; rb < nb; ++rb)
+        for (std::int64_t p = u0; p < u1; ++p) tile(rb, p);
+      return;
+    }
+    const std::int64_t group = std::max<std::int64_t>(1, kGroupBytes / (b.k * kPanel * 4));
+    for (std::int64_t p0 = 0; p0 < np; p0 += group)
+      for (std::int64_t rb = u0; rb < u1; ++rb)
+        for (std::int64_t p = p0, p1 = std::min(np, p0 + group); p < p1; ++p) tile(rb, p);
   }
+  static constexpr std::int64_t kGroupBytes = 192 * 1024;
 };
 
 // Pause in a spin-wait loop (lets the sibling hyper-thread run; a no-op where there is none).
