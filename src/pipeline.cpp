@@ -204,6 +204,7 @@ struct ModelImpl {
   model::Vocabulary vocab;
   std::unique_ptr<model::Denoiser> den[3];          // ddim (denoiser_ddpm), lcm, flow
   std::unique_ptr<model::PhaseControlNet> cn[3];    // -, controlnet_lcm, controlnet_flow
+  std::unique_ptr<model::Denoiser> flow_guide;      // denoiser_flow_guide: autoguidance's weaker flow backbone
   std::unique_ptr<model::PhaseExtractor> extractor;
   DDPMSchedule schedule;
   std::map<int, std::vector<int>> lcm_ts;
@@ -217,7 +218,7 @@ struct ModelImpl {
 struct ContextImpl {
   Model model;
   model::TextEncoder::Workspace te;
-  model::Denoiser::Workspace den;
+  model::Denoiser::Workspace den, guide;
   model::PhaseControlNet::Workspace cn;
   model::MotionVAE::Workspace vae;
   model::PhaseExtractor::Workspace pe;
@@ -359,6 +360,10 @@ Model Model::load(const std::string& dir_in) {
     BPC_CHECK(std::isfinite(d.flow_late_guidance) && std::abs(d.flow_late_guidance) <= std::numeric_limits<float>::max(),
               where, ": model.json sampling.flow_late_guidance must be finite, got ", d.flow_late_guidance);
     d.flow_inpaint_ramp = s.int_in_or("flow_inpaint_ramp", d.flow_inpaint_ramp, 0, kMaxInpaintRamp);
+    d.flow_autoguidance = s.float_or("flow_autoguidance", d.flow_autoguidance);
+    BPC_CHECK(std::isfinite(d.flow_autoguidance) && d.flow_autoguidance >= 0.0 &&
+                  d.flow_autoguidance <= std::numeric_limits<float>::max(),
+              where, ": model.json sampling.flow_autoguidance must be finite and >= 0, got ", d.flow_autoguidance);
   }
   BPC_CHECK(meta.has("vocabulary"), where, ": model.json has no 'vocabulary' (the text encoder's word list)");
   try {
@@ -423,6 +428,8 @@ Model Model::load(const std::string& dir_in) {
       } else if (name == "denoiser_ddpm" || name == "denoiser_lcm" || name == "denoiser_flow") {
         const int k = name == "denoiser_ddpm" ? 0 : name == "denoiser_lcm" ? 1 : 2;
         m->den[k] = std::make_unique<model::Denoiser>(cfg, w);
+      } else if (name == "denoiser_flow_guide") {
+        m->flow_guide = std::make_unique<model::Denoiser>(cfg, w);
       } else if (name == "controlnet_lcm" || name == "controlnet_flow") {
         m->cn[name == "controlnet_lcm" ? 1 : 2] = std::make_unique<model::PhaseControlNet>(cfg, w);
       } else if (name == "phase_extractor") {
@@ -457,6 +464,17 @@ Model Model::load(const std::string& dir_in) {
     BPC_CHECK((k == 1) == (dc.guidance_dim > 0), where, ": ", dnames[k],
               k == 1 ? " must embed the guidance scale (guidance_dim > 0)" : " must not embed the guidance scale");
   }
+  if (m->flow_guide) {  // autoguidance: the guide predicts the same velocity as the flow backbone, from the same inputs
+    const auto& gc = m->flow_guide->config();
+    BPC_CHECK(m->den[2], where, ": denoiser_flow_guide without the flow backbone denoiser_flow");
+    BPC_CHECK(gc.n_latent == vc.n_latent && gc.latent_dim == vc.latent_dim, where, ": denoiser_flow_guide latent [",
+              gc.n_latent, ", ", gc.latent_dim, "] differs from the VAE's [", vc.n_latent, ", ", vc.latent_dim, "]");
+    BPC_CHECK(gc.text_dim == m->text.config().text_dim, where, ": denoiser_flow_guide takes text_dim ", gc.text_dim,
+              ", the text encoder gives ", m->text.config().text_dim);
+    BPC_CHECK(gc.guidance_dim == 0, where, ": denoiser_flow_guide must not embed the guidance scale");
+  }
+  BPC_CHECK(m->defaults.flow_autoguidance == 0.0 || m->flow_guide, where, ": model.json sampling.flow_autoguidance is ",
+            m->defaults.flow_autoguidance, " but the model has no guide backbone (component denoiser_flow_guide)");
   const int P = static_cast<int>(model::phase_parts().size());
   if (m->extractor) {
     m->phase_channels = m->extractor->channels();
@@ -545,6 +563,11 @@ int Model::inpaint_ramp_for(const GenerateParams& p) const {
   if (p.inpaint_ramp) return *p.inpaint_ramp;
   return p.sampler == SamplerKind::Flow ? impl_->defaults.flow_inpaint_ramp : 0;
 }
+double Model::autoguidance_for(const GenerateParams& p) const {
+  if (p.sampler != SamplerKind::Flow) return 0.0;
+  return p.autoguidance ? *p.autoguidance : impl_->defaults.flow_autoguidance;
+}
+bool Model::has_flow_guide() const { return impl_->flow_guide != nullptr; }
 double Model::guidance_for(const GenerateParams& p) const {
   if (p.guidance) return *p.guidance;
   const auto& d = impl_->defaults;
@@ -895,6 +918,19 @@ void Model::validate(const GenerateParams& p) const {
     BPC_CHECK(late.until_t >= 0.0 && late.until_t <= 1.0, "late guidance: the flow time it starts at must be in [0, 1], got ",
               late.until_t);
   }
+  if (p.autoguidance) {
+    BPC_CHECK(p.sampler == SamplerKind::Flow, "autoguidance is a flow sampler setting (sampler ",
+              sampler_kind_name(p.sampler), ")");
+    BPC_CHECK(std::isfinite(*p.autoguidance) && *p.autoguidance >= 0.0 && *p.autoguidance <= fmax,
+              "autoguidance must be finite and >= 0 (0 = off), got ", *p.autoguidance);
+  }
+  if (autoguidance_for(p) > 0.0) {
+    BPC_CHECK(has_flow_guide(), "autoguidance ", autoguidance_for(p),
+              ": the model has no guide backbone (component denoiser_flow_guide)");
+    BPC_CHECK(!p.guidance && !p.late_guidance && !p.late_guidance_t, "autoguidance ", autoguidance_for(p),
+              " replaces classifier-free guidance in the flow sampler: give autoguidance 0 to use guidance or late "
+              "guidance");
+  }
   if (p.inpaint_ramp)
     BPC_CHECK(*p.inpaint_ramp >= 0 && *p.inpaint_ramp <= kMaxInpaintRamp, "inpaint_ramp must be in [0, ",
               kMaxInpaintRamp, "] latent tokens, got ", *p.inpaint_ramp);
@@ -1026,9 +1062,19 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
   c.emb_pair.resize(2, emb.cols());  // once per sampler run, not per step
   c.emb_pair.row(0) = emb;
   c.emb_pair.row(1) = c.zero;
+  // Autoguidance (flow): the pair is the backbone's conditional prediction and the guide's on the same text
+  // (no ControlNet: its residuals belong to the backbone), and the sampler's combination u + s (c - u) with
+  // s = the weight is g + w (c - g).
+  const double autoguidance = model.autoguidance_for(p);
   auto predict_pair = [&](const Mat& z, double t, CfgPair, Mat& out_c, Mat& out_u) {
     report(step++);
-    networks(network_input(z, t), t, c.emb_pair, c.pred_pair);
+    const Mat& zin = network_input(z, t);
+    if (autoguidance > 0.0) {
+      networks(zin, t, emb, out_c);
+      m.flow_guide->forward(zin, m.flow_scale * t, emb, std::nullopt, nullptr, out_u, c.guide);
+      return;
+    }
+    networks(zin, t, c.emb_pair, c.pred_pair);
     const Eigen::Index n = z.rows();
     out_c = c.pred_pair.topRows(n);
     out_u = c.pred_pair.bottomRows(n);
@@ -1047,7 +1093,10 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
       ddim_sample(predict, c.z, m.schedule, steps, guidance, m.ddim_offset, &c.ss);
       break;
     case SamplerKind::Flow:
-      flow_sample(predict, c.z, steps, guidance, &c.ss, model.late_guidance_for(p));
+      if (autoguidance > 0.0)
+        flow_sample(predict, c.z, steps, autoguidance, &c.ss);
+      else
+        flow_sample(predict, c.z, steps, guidance, &c.ss, model.late_guidance_for(p));
       break;
   }
   if (inp && inp->n > 0) {

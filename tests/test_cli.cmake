@@ -101,6 +101,14 @@ else()
     "generate|--model|${_m}|--text|${_t}|--frames|12|--late-guidance|6|--out|${_o}/x.bvh")
   bpc_cli_test(late_guidance_t_range 1 "must be in \\[0, 1\\], got 2"
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--late-guidance-t|2|--out|${_o}/x.bvh")
+  # autoguidance: refused without a guide backbone (the test model has none) and for LCM (exit 1); 0 is CFG
+  bpc_cli_test(autoguidance_no_guide 1 "autoguidance 2: the model has no guide backbone \\(component denoiser_flow_guide\\)"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--autoguidance|2|--out|${_o}/x.bvh")
+  bpc_cli_test(autoguidance_lcm 1 "autoguidance is a flow sampler setting \\(sampler lcm\\)"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--autoguidance|2|--out|${_o}/x.bvh")
+  bpc_cli_test(autoguidance_off 0 "generated 12 frames \\(flow, 4 steps"
+    "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--autoguidance|0|--out|${_o}/ag0.bvh"
+    -DEXISTS=${_o}/ag0.bvh)
   bpc_cli_test(inpaint_ramp_range 2 "--inpaint-ramp 1001 is out of range \\[0, 1000\\]"
     "generate|--model|${_m}|--text|${_t}|--frames|12|--sampler|flow|--inpaint-ramp|1001|--out|${_o}/x.bvh")
   bpc_cli_test(generate_control 0 "phase control"

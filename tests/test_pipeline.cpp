@@ -190,6 +190,99 @@ TEST(Pipeline, ControlNetMatchesPython) {
   expect_close(ctx.generate_features(p).features_norm, g, "flow3_s05", kTolE2E);
 }
 
+// Autoguidance (GenerateParams::autoguidance): the flow backbone guided by a weaker backbone of the same shape,
+// v = g + w (c - g). A copy of the test model lists a denoiser file as denoiser_flow_guide: the DDPM backbone's
+// (as golden_e2e.goldens_autoguidance does in Python), or the flow backbone's own, where c - g is 0 and every
+// weight gives the unguided sampler bit for bit.
+TEST(Pipeline, AutoguidanceMatchesPython) {
+  namespace fs = std::filesystem;
+  auto with_guide = [](const char* tag, const char* source) {
+    return model_copy(tag, [source](nlohmann::json& j) { j["components"]["denoiser_flow_guide"] = j["components"][source]; });
+  };
+  const std::string ddpm_guide = with_guide("ag_ddpm", "denoiser_ddpm"), self_guide = with_guide("ag_self", "denoiser_flow");
+  {
+    const Model model = Model::load(ddpm_guide);
+    EXPECT_TRUE(model.has_flow_guide());
+    EXPECT_FALSE(test_model().has_flow_guide());
+    Context ctx(model);
+    const Golden g("e2e_autoguidance");
+    GenerateParams p = params(SamplerKind::Flow, 0);
+    p.autoguidance = 3.0;
+    const Mat ag3 = ctx.generate_features(p).features_norm;
+    expect_close(ag3, g, "flow_ag3", kTolE2E);
+    GenerateParams cfg1 = params(SamplerKind::Flow, 0);
+    cfg1.guidance = 1.0;
+    const Mat plain = ctx.generate_features(cfg1).features_norm;
+    EXPECT_GT((ag3 - plain).cwiseAbs().maxCoeff(), 1e-3f);  // the guide changes the motion
+    p.autoguidance = 1.0;  // w 1: the backbone alone (no guide call), as CFG 1
+    EXPECT_EQ(ctx.generate_features(p).features_norm, plain);
+    p = params(SamplerKind::Flow, 3);
+    p.control = g.in("phase");
+    p.strength = 0.5;
+    p.autoguidance = 2.0;
+    expect_close(ctx.generate_features(p).features_norm, g, "flow3_ag2_control", kTolE2E);
+  }
+  {
+    Context ctx(Model::load(self_guide));
+    GenerateParams cfg1 = params(SamplerKind::Flow, 0);
+    cfg1.guidance = 1.0;
+    GenerateParams p = params(SamplerKind::Flow, 0);
+    p.autoguidance = 4.0;
+    EXPECT_EQ(ctx.generate_features(p).features_norm, ctx.generate_features(cfg1).features_norm);
+  }
+  fs::remove_all(ddpm_guide);
+  fs::remove_all(self_guide);
+}
+
+TEST(Pipeline, AutoguidanceErrors) {
+  namespace fs = std::filesystem;
+  Context plain(test_model());
+  GenerateParams p = params(SamplerKind::Flow, 0);
+  p.autoguidance = 2.0;
+  expect_error([&] { plain.generate(p); }, "autoguidance 2: the model has no guide backbone (component denoiser_flow_guide)");
+  p.autoguidance = 0.0;  // off: CFG, the model without a guide is fine
+  EXPECT_EQ(plain.generate(p).features_norm, plain.generate(params(SamplerKind::Flow, 0)).features_norm);
+  const std::string d = model_copy("ag_err", [](nlohmann::json& j) {
+    j["components"]["denoiser_flow_guide"] = j["components"]["denoiser_flow"];
+    j["sampling"]["flow_autoguidance"] = 2.5;
+  });
+  Context ctx(Model::load(d));
+  EXPECT_EQ(ctx.model().defaults().flow_autoguidance, 2.5);
+  p = params(SamplerKind::Flow, 0);
+  p.guidance = 3.0;  // an explicit CFG scale while the model's default autoguidance is on
+  expect_error([&] { ctx.generate(p); }, "autoguidance 2.5 replaces classifier-free guidance in the flow sampler: give "
+                                        "autoguidance 0 to use guidance or late guidance");
+  p.autoguidance = 0.0;
+  EXPECT_NO_THROW(ctx.generate(p));
+  p = params(SamplerKind::Flow, 0);
+  p.late_guidance_t = 0.5;
+  expect_error([&] { ctx.generate(p); }, "replaces classifier-free guidance");
+  p = params(SamplerKind::LCM, 1);
+  EXPECT_NO_THROW(ctx.generate(p));  // the default applies to flow only
+  p.autoguidance = 2.0;
+  expect_error([&] { ctx.generate(p); }, "autoguidance is a flow sampler setting (sampler lcm)");
+  p = params(SamplerKind::Flow, 0);
+  for (double bad : {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    p.autoguidance = bad;
+    expect_error([&] { ctx.generate(p); }, "autoguidance must be finite and >= 0 (0 = off)");
+  }
+  fs::remove_all(d);
+  for (const auto& c : std::vector<std::pair<std::function<void(nlohmann::json&)>, std::string>>{
+           {[](nlohmann::json& j) { j["sampling"]["flow_autoguidance"] = 2.0; },
+            "sampling.flow_autoguidance is 2 but the model has no guide backbone (component denoiser_flow_guide)"},
+           {[](nlohmann::json& j) {
+              j["components"]["denoiser_flow_guide"] = j["components"]["denoiser_flow"];
+              j["sampling"]["flow_autoguidance"] = -1.0;
+            },
+            "sampling.flow_autoguidance must be finite and >= 0, got -1"},
+           {[](nlohmann::json& j) { j["components"]["denoiser_flow_guide"] = j["components"]["denoiser_lcm"]; },
+            "denoiser_flow_guide must not embed the guidance scale"}}) {
+    const std::string bad = model_copy("ag_load", c.first);
+    expect_error([&] { Model::load(bad); }, c.second);
+    fs::remove_all(bad);
+  }
+}
+
 TEST(Pipeline, EditRoundTripMatchesPython) {
   const Model& model = test_model();
   Context ctx(model);

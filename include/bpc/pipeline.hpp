@@ -110,6 +110,9 @@ struct SamplingDefaults {
   double flow_late_guidance = 1.0, flow_late_t = 0.0;
   /// flow: "flow_inpaint_ramp", GenerateParams::inpaint_ramp's default for the flow sampler (LCM / DDIM: 0)
   int flow_inpaint_ramp = 0;
+  /// flow: "flow_autoguidance", GenerateParams::autoguidance's default (0 = off: classifier-free guidance);
+  /// > 0 needs the component denoiser_flow_guide
+  double flow_autoguidance = 0.0;
 };
 
 /// What to generate. Text or embedding; everything left empty takes the model's default.
@@ -134,6 +137,13 @@ struct GenerateParams {
   /// to the known latent. 0 .. kMaxInpaintRamp; default: model.json flow_inpaint_ramp for flow, 0 for LCM / DDIM.
   /// docs/long_motion.md "The seam".
   std::optional<int> inpaint_ramp;
+  /// flow only: autoguidance weight w (Karras et al. 2024, "Guiding a diffusion model with a bad version of
+  /// itself"): every step uses v = g + w (v_c - g), v_c the flow backbone's conditional velocity (with the
+  /// ControlNet when controlled) and g that of the model's weaker guide backbone (component denoiser_flow_guide)
+  /// on the same text, instead of classifier-free guidance; 0 = off (CFG with `guidance`). >= 0; default:
+  /// model.json flow_autoguidance. Exclusive with an explicit `guidance` / `late_guidance` while it is on.
+  /// docs/pipeline.md "Autoguidance".
+  std::optional<double> autoguidance;
   /// z_T [n, latent_dim] with n = Model::latent_tokens(n_frames); empty = drawn from `seed`. The Rng still draws (and discards) z_T first,
   /// so LCM's re-noising tensors are those of `seed` either way.
   Mat initial_noise;
@@ -263,6 +273,11 @@ class Model {
   /// The inpaint ramp (tokens) a generation with `p` uses (GenerateParams::inpaint_ramp, else the model's
   /// default for p.sampler).
   int inpaint_ramp_for(const GenerateParams& p) const;
+  /// The autoguidance weight a generation with `p` uses (GenerateParams::autoguidance, else the model's
+  /// flow_autoguidance for flow; 0 = classifier-free guidance, always 0 for LCM / DDIM).
+  double autoguidance_for(const GenerateParams& p) const;
+  /// Whether the model has the guide backbone autoguidance needs (component denoiser_flow_guide).
+  bool has_flow_guide() const;
 
   const skel::Skeleton& skeleton() const;
   const phase::BodyParts& body_parts() const;

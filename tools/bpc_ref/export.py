@@ -1,7 +1,12 @@
 """Export trained checkpoints (runs/<name>/*.pt) to the shipped model format: one .npz per component
 (keys = state_dict names, float32, C order) + model.json (every size, vocabulary, checksums).
 
-    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.export --run runs/shipped --out data/model
+    PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.export --run runs/shipped --out data/model [--flow-guide DIR]
+
+--flow-guide DIR: a model directory whose flow backbone (denoiser_flow) becomes this model's autoguidance guide,
+component denoiser_flow_guide (file copied byte for byte, config as there; docs/pipeline.md "Autoguidance"). The
+shipped model's guide is the fifth shipped model's d_model 96 flow backbone: `git archive afbed71 data/model | tar
+-x -C /tmp/m5`, then --flow-guide /tmp/m5/data/model (docs/models.md "Autoguidance").
 """
 import argparse
 import hashlib
@@ -58,6 +63,28 @@ def component_states(args, cfg):
     return out, vocab
 
 
+def add_flow_guide(manifest, guide_dir, out):
+    """Copies guide_dir's denoiser_flow to `out` as denoiser_flow_guide and lists it in `manifest`; returns its
+    parameter count. The guide must predict the same latent from the same text (checked here and by the loader)."""
+    with open(os.path.join(guide_dir, "model.json")) as f:
+        src = json.load(f)["components"].get("denoiser_flow")
+    if src is None:
+        raise SystemExit("export: --flow-guide %s: that model has no denoiser_flow" % guide_dir)
+    den = manifest["components"].get("denoiser_flow")
+    if den is None:
+        raise SystemExit("export: --flow-guide needs this run's flow backbone (flow.pt)")
+    for k in ("n_latent", "latent_dim", "text_dim"):
+        if src["config"][k] != den["config"][k]:
+            raise SystemExit("export: --flow-guide %s: %s %s differs from the flow backbone's %s"
+                             % (guide_dir, k, src["config"][k], den["config"][k]))
+    path = os.path.join(out, "denoiser_flow_guide.npz")
+    shutil.copyfile(os.path.join(guide_dir, src["file"]), path)
+    if sha256(path) != src["sha256"]:
+        raise SystemExit("export: --flow-guide %s: %s does not match its model.json checksum" % (guide_dir, src["file"]))
+    manifest["components"]["denoiser_flow_guide"] = dict(src, file="denoiser_flow_guide.npz")
+    return int(src["parameters"])
+
+
 def refresh_word_map(out, vocab):
     """The word map (word_map.json, tools/bpc_ref/wordmap.py) for this vocabulary: rebuilt from WordNet when it
     is installed; otherwise an existing map is kept only if every target is still a vocabulary word and no key
@@ -82,6 +109,8 @@ def main(argv=None):
     ap.add_argument("--cache", default="cache/motion")
     ap.add_argument("--run", default="runs/shipped")
     ap.add_argument("--out", default="data/model")
+    ap.add_argument("--flow-guide", default=None, metavar="DIR",
+                    help="a model directory whose denoiser_flow becomes denoiser_flow_guide (autoguidance)")
     args = ap.parse_args(argv)
     cfg = json.load(open(args.config))
     os.makedirs(args.out, exist_ok=True)
@@ -105,13 +134,16 @@ def main(argv=None):
         total += n
         manifest["components"][name] = {"file": name + ".npz", "sha256": sha256(path), "config": ccfg,
                                          "parameters": int(n), "tensors": len(state)}
+    if args.flow_guide:
+        total += add_flow_guide(manifest, args.flow_guide, args.out)
     shutil.copy(os.path.join(os.path.dirname(__file__), "..", "..", "data", "skeleton.json"),
                 os.path.join(args.out, "skeleton.json"))
     with open(os.path.join(args.out, "model.json"), "w") as f:
         json.dump(manifest, f, indent=1)
     refresh_word_map(args.out, vocab)
     size = sum(os.path.getsize(os.path.join(args.out, f)) for f in os.listdir(args.out))
-    print("exported %d components, %.2f M parameters, %.1f MB in %s" % (len(comps), total / 1e6, size / 1e6, args.out))
+    print("exported %d components, %.2f M parameters, %.1f MB in %s" % (len(manifest["components"]), total / 1e6, size / 1e6,
+                                                                       args.out))
 
 
 if __name__ == "__main__":

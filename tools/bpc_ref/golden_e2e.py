@@ -15,11 +15,15 @@
                    sets vae time_aligned + frames_per_token 16 (n_latent 4 = ceil(64 / 16)) and the ControlNets'
                    phase_encoder frames_per_token 16 (fpt_model_json); lcm 2 steps at 8 frames (1 token), flow 3
                    steps + control strength 0.5 at 17 (2 tokens), ddim default at 33 (3 tokens)
+     e2e_autoguidance  flow with autoguidance (sampling.flow_autoguidance / GenerateParams::autoguidance) on the
+                   test model with its DDPM backbone as the guide (the C++ test lists denoiser_ddpm's file as
+                   denoiser_flow_guide in a copy of model.json): default steps w 3, and 3 steps w 2 with control
      e2e_windowed  windowed generations on that fpt model (bpc_ref.windowed; goldens_windowed): a long motion, a
                    timeline, DDIM, a continuation of a prefix, a prefix continued by a timeline, with their plans
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.golden_e2e [--model-out data/test_model] [--golden-out data/golden]
         [--only-fpt]   (e2e_fpt.npz and e2e_windowed.npz alone, from the existing data/test_model)
+        [--only-autoguidance]   (e2e_autoguidance.npz alone, from the existing data/test_model)
 """
 import argparse
 import json
@@ -161,6 +165,26 @@ def goldens(model_dir, out_dir):
     print("e2e golden total %.1f KB" % (total / 1e3))
 
 
+def goldens_autoguidance(model_dir, out_dir):
+    """e2e_autoguidance.npz (module docstring): the DDPM backbone stands in for the weaker guide; only its
+    shape matters to the test, and it differs from the flow backbone, so g + w (c - g) is not c."""
+    from .pipeline import Model
+    m = Model(model_dir, double=True)
+    m.flow_guide = m.denoisers["ddpm"]
+    emb = m.embed(TEXTS[0])
+    T = 8
+    phase = (torch.randn(T, PHASE_ENC["phase_dim"], generator=generator("e2e_autoguidance"),
+                         dtype=torch.float32)).double()
+    a = {"in.phase": f32(phase),
+         "out.flow_ag3": f64(m.generate(emb, T, 7, "flow", autoguidance=3.0)),
+         "out.flow3_ag2_control": f64(m.generate(emb, T, 7, "flow", steps=3, phase=phase, strength=0.5,
+                                                 autoguidance=2.0))}
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "e2e_autoguidance.npz")
+    np.savez_compressed(path, **a)
+    print("wrote %s (%.1f KB)" % (path, os.path.getsize(path) / 1e3))
+
+
 FPT = 16  # frames per latent token of the e2e_fpt variant: MAX_FRAMES / FPT = N_LATENT
 
 
@@ -245,12 +269,18 @@ def main(argv=None):
     ap.add_argument("--golden-out", default=os.path.join(ROOT, "data", "golden"))
     ap.add_argument("--skip-model", action="store_true", help="reuse the existing model directory")
     ap.add_argument("--only-fpt", action="store_true", help="write e2e_fpt.npz only (reuses the model directory)")
+    ap.add_argument("--only-autoguidance", action="store_true",
+                    help="write e2e_autoguidance.npz only (reuses the model directory)")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.only_autoguidance:
+        goldens_autoguidance(args.model_out, args.golden_out)
+        return
     if not args.only_fpt:
         if not args.skip_model:
             build_model(args.model_out)
         goldens(args.model_out, args.golden_out)
+        goldens_autoguidance(args.model_out, args.golden_out)
     goldens_fpt(args.model_out, args.golden_out)
 
 

@@ -68,6 +68,12 @@ class Model:
                 d = Denoiser(comps[name]["config"])
                 _load(d, path(name))
                 self.denoisers[kind] = d.to(dt)
+        # autoguidance's weaker flow backbone (optional; sampling.flow_autoguidance)
+        self.flow_guide = None
+        if "denoiser_flow_guide" in comps:
+            g = Denoiser(comps["denoiser_flow_guide"]["config"])
+            _load(g, path("denoiser_flow_guide"))
+            self.flow_guide = g.to(dt)
         self.controlnets = {}
         for kind in ("lcm", "flow"):
             name = "controlnet_" + kind
@@ -110,16 +116,18 @@ class Model:
 
     @torch.no_grad()
     def generate(self, emb, n_frames, seed, sampler="lcm", steps=None, guidance=None, phase=None, strength=None,
-                 late=None):
+                 late=None, autoguidance=None):
         """emb [text_dim]; phase: manifold [n_frames, D] or None; late: flow's (late guidance, late t) or None (the
-        model's sampling.flow_late_guidance / flow_late_t). Returns normalised features [T, nfeats]."""
+        model's sampling.flow_late_guidance / flow_late_t); autoguidance: flow's weight or None (the model's
+        sampling.flow_autoguidance; 0 = CFG). Returns normalised features [T, nfeats]."""
         n = self.vae.tokens_for(n_frames)
         control = None
         if phase is not None:
             if phase.shape[0] != n_frames:
                 raise ValueError("control phase has %d frames, generating %d" % (phase.shape[0], n_frames))
             control = self.control_embedding(sampler, phase)
-        z = self.sample_latent(emb, n, Rng(seed), sampler, steps, guidance, control, strength, late=late)
+        z = self.sample_latent(emb, n, Rng(seed), sampler, steps, guidance, control, strength, late=late,
+                               autoguidance=autoguidance)
         z = z * self.latent_std[:n] + self.latent_mean[:n]
         return self.vae.decode(z, n_frames)[0]
 
@@ -133,13 +141,16 @@ class Model:
 
     @torch.no_grad()
     def sample_latent(self, emb, n, rng, sampler="lcm", steps=None, guidance=None, control=None, strength=None,
-                      inpaint=None, late=None, inpaint_ramp=0):
+                      inpaint=None, late=None, inpaint_ramp=0, autoguidance=None):
         """One sampler run: z_T = rng.normal(n * latent_dim) [1, n, ld] (then LCM's re-noisings from the same rng)
         -> the normalised latent [1, n, ld]. control: from control_embedding (or None). inpaint = known [k, ld]
         (normalised latent): rows [0, k) of every denoiser input are `known` noised to the call's level with
         eps = z_T's rows [0, k) (DDPM: sqrt(abar_t) known + sqrt(1 - abar_t) eps; flow: (1 - t) known + t eps),
         and after the last step row i becomes w_i known + (1 - w_i) (the sampler's own row), w_i =
-        inpaint_weights(k, inpaint_ramp)[i] (the windowed generation's latent inpainting; ramp 0: `known`)."""
+        inpaint_weights(k, inpaint_ramp)[i] (the windowed generation's latent inpainting; ramp 0: `known`).
+        autoguidance (flow; None = the model's sampling.flow_autoguidance, 0 = CFG): every step's velocity is
+        g + w (c - g), c the backbone's conditional prediction (with the ControlNet when controlled) and g the
+        guide backbone's (denoiser_flow_guide, no ControlNet) on the same text; no unconditional call."""
         s = self.meta["sampling"]
         ld = self.vae.cfg["latent_dim"]
         z = torch.from_numpy(rng.normal(n * ld)).to(self.dtype).reshape(1, n, ld)
@@ -154,7 +165,7 @@ class Model:
             k = known.shape[0]
             eps = z[0, :k].clone()
 
-        def predict(zz, tval, text_emb, w=None, level=None):
+        def predict(zz, tval, text_emb, w=None, level=None, net=None):
             if inpaint is not None and k > 0:  # level: t of the noise level (DDPM timestep, or flow t in [0, 1])
                 if sampler == "flow":
                     a, b = 1.0 - level, level
@@ -165,6 +176,8 @@ class Model:
                 zz[0, :k] = a * known + b * eps
             tt = torch.tensor([float(tval)], dtype=self.dtype)
             wt = None if w is None else torch.tensor([float(w)], dtype=self.dtype)
+            if net is not None:  # the autoguidance guide: no ControlNet
+                return net(zz, tt, text_emb, guidance=wt)
             res = None if cn is None else cn(zz, tt, text_emb, control, guidance=wt, strength=strength)
             return den(zz, tt, text_emb, guidance=wt, residuals=res)
 
@@ -179,11 +192,23 @@ class Model:
             z = ddim_sample(lambda zz, t, c: predict(zz, t, emb if c else zero, level=t), z, self.schedule,
                             steps or s["ddim_steps"], g)
         elif sampler == "flow":
-            g = s["flow_guidance"] if guidance is None else guidance
             scale = self.meta["schedule"]["flow_time_scale"]
-            lg, lt = late if late is not None else (s.get("flow_late_guidance", 1.0), s.get("flow_late_t", 0.0))
-            z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero, level=t), z,
-                            steps or s["flow_steps"], g, late_guidance=lg, late_t=lt)
+            ag = s.get("flow_autoguidance", 0.0) if autoguidance is None else autoguidance
+            if ag > 0:
+                if self.flow_guide is None:
+                    raise ValueError("autoguidance %g: the model has no guide backbone (denoiser_flow_guide)" % ag)
+                if guidance is not None or late is not None:
+                    raise ValueError("autoguidance %g replaces classifier-free guidance: give autoguidance=0 to use "
+                                     "guidance or late guidance" % ag)
+                # the sampler's u + s (c - u) with u = the guide's conditional prediction: g + w (c - g)
+                z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb, level=t,
+                                                         net=None if c else self.flow_guide), z,
+                                steps or s["flow_steps"], ag)
+            else:
+                g = s["flow_guidance"] if guidance is None else guidance
+                lg, lt = late if late is not None else (s.get("flow_late_guidance", 1.0), s.get("flow_late_t", 0.0))
+                z = flow_sample(lambda zz, t, c: predict(zz, scale * t, emb if c else zero, level=t), z,
+                                steps or s["flow_steps"], g, late_guidance=lg, late_t=lt)
         else:
             raise ValueError("unknown sampler %r (lcm, ddim, flow)" % sampler)
         if inpaint is not None and k > 0:

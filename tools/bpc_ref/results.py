@@ -288,7 +288,9 @@ class Results:
         if self.has["denoiser_flow"]:
             late = (f", CFG {s['flow_late_guidance']:g} for t <= {s['flow_late_t']:g}"
                     if s.get("flow_late_t", 0) > 0 else "")  # late guidance (docs/pipeline.md)
-            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, CFG {s['flow_guidance']:g}{late}", "flow", False))
+            guide = (f"autoguidance w {s['flow_autoguidance']:g}" if s.get("flow_autoguidance", 0) > 0
+                     else f"CFG {s['flow_guidance']:g}{late}")  # autoguidance replaces CFG (docs/pipeline.md)
+            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, {guide}", "flow", False))
             if self.has["controlnet_flow"] and self.has["phase_extractor"]:
                 specs.append(("flow_control", "Flow + phase control (real clip's phase)", "flow", True))
         self.rows1 = {}
@@ -620,8 +622,11 @@ class Results:
               f"- Samplers (model.json defaults): LCM {self.sampling['lcm_steps']} step"
               f"{'s' if self.sampling['lcm_steps'] != 1 else ''} w "
               f"{self.sampling['lcm_guidance']:g}; DDIM {self.sampling['ddim_steps']} steps CFG "
-              f"{self.sampling['ddim_guidance']:g}; flow {self.sampling['flow_steps']} Euler steps CFG "
-              f"{self.sampling['flow_guidance']:g}; ControlNet strength {self.sampling['control_strength']:g}. "
+              f"{self.sampling['ddim_guidance']:g}; flow {self.sampling['flow_steps']} Euler steps "
+              + (f"autoguidance w {self.sampling['flow_autoguidance']:g} (the guide backbone "
+                 "denoiser_flow_guide instead of CFG)" if self.sampling.get("flow_autoguidance", 0) > 0
+                 else f"CFG {self.sampling['flow_guidance']:g}")
+              + f"; ControlNet strength {self.sampling['control_strength']:g}. "
               "Phase control = the phase extractor's A, F, S, B of the real test clip the caption belongs to "
               "(C++ extractor on the clip's features).",
               "- `bpc batch JOBS.json --out-dir DIR --report R.json` (`bpc batch --help`): a JSON list of jobs "

@@ -117,6 +117,9 @@ const char* kGenerateUsage =
     "  --late-guidance X  flow: the CFG scale of the low-noise steps, flow time t <= --late-guidance-t\n"
     "                     (where a motion's fine detail forms, e.g. a wave's oscillation; default: the model's)\n"
     "  --late-guidance-t T  flow: where late guidance starts, 0 .. 1 (0 = off; default: the model's)\n"
+    "  --autoguidance W   flow: guide the backbone with the model's weaker guide backbone instead of CFG,\n"
+    "                     v = g + W (v - g); >= 0, 0 = off (CFG; default: the model's). Not with --guidance\n"
+    "                     or --late-guidance while on (give --autoguidance 0 for those)\n"
     "  --control REF.bvh  a reference motion (Bandai skeleton, centimetres) whose phase controls the result\n"
     "  --edit EDIT        a phase edit (repeatable): part.K[.channel](*=|+=)value[@start:end[:blend]], K in\n"
     "                     A F (scale, *=) or S B (shift, +=); parts: left_up right_up left_low right_low trunk,\n"
@@ -207,7 +210,7 @@ bool takes_value(const std::string& cmd, const std::string& flag) {
                                                "--control", "--edit", "--strength", "--out", "--json", "--model",
                                                "--units", "--preview", "--timeline", "--overlap", "--transition", "--prefix",
                                                "--edit-mode", "--late-guidance", "--late-guidance-t",
-                                               "--inpaint-ramp"};
+                                               "--inpaint-ramp", "--autoguidance"};
   static const std::vector<std::string> ren = {"--out", "--panels", "--view", "--highlight", "--compare", "--title",
                                                "--panel-size", "--model"};
   if (cmd == "generate") return std::find(gen.begin(), gen.end(), flag) != gen.end();
@@ -466,6 +469,7 @@ int cmd_generate(const Args& a) {
   if (auto v = get("--guidance")) p.guidance = parse_double("--guidance", *v);
   if (auto v = get("--late-guidance")) p.late_guidance = parse_double("--late-guidance", *v);
   if (auto v = get("--late-guidance-t")) p.late_guidance_t = parse_double("--late-guidance-t", *v);
+  if (auto v = get("--autoguidance")) p.autoguidance = parse_double("--autoguidance", *v);
   if (auto v = get("--strength")) p.strength = parse_double("--strength", *v);
   p.foot_lock = !a.no_foot_lock;
   p.inpaint = !a.no_inpaint;
@@ -737,6 +741,8 @@ int cmd_inspect(const Args& a) {
     std::printf("           flow late guidance: cfg %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
   if (d.flow_inpaint_ramp > 0)
     std::printf("           flow inpaint ramp: %d latent tokens\n", d.flow_inpaint_ramp);
+  if (d.flow_autoguidance > 0)
+    std::printf("           flow autoguidance: w %g with denoiser_flow_guide (instead of CFG)\n", d.flow_autoguidance);
   std::printf("\n%-18s %-22s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
   std::int64_t bytes = 0, tensors = 0, params = 0;
   for (const auto& c : m.components()) {
@@ -785,6 +791,8 @@ int print_generate_help(int argc, char** argv) {
       if (d.flow_late_t > 0)
         std::printf("  flow late    CFG %g for flow times t <= %g\n", d.flow_late_guidance, d.flow_late_t);
       if (d.flow_inpaint_ramp > 0) std::printf("  flow ramp    %d known latent tokens (--inpaint-ramp)\n", d.flow_inpaint_ramp);
+      if (m.has_flow_guide())
+        std::printf("  flow guide   --autoguidance %g (0 = CFG)\n", d.flow_autoguidance);
     }
     std::printf("  --strength   %g\n", d.control_strength);
   } catch (const bpc::Error& e) {
