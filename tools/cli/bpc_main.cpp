@@ -743,17 +743,17 @@ int cmd_inspect(const Args& a) {
     std::printf("           flow inpaint ramp: %d latent tokens\n", d.flow_inpaint_ramp);
   if (d.flow_autoguidance > 0)
     std::printf("           flow autoguidance: w %g with denoiser_flow_guide (instead of CFG)\n", d.flow_autoguidance);
-  std::printf("\n%-18s %-22s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
+  std::printf("\n%-19s %-23s %10s %8s %12s\n", "component", "file", "bytes", "tensors", "parameters");
   std::int64_t bytes = 0, tensors = 0, params = 0;
   for (const auto& c : m.components()) {
-    std::printf("%-18s %-22s %10lld %8lld %12lld%s\n", c.name.c_str(), c.file.c_str(), static_cast<long long>(c.bytes),
+    std::printf("%-19s %-23s %10lld %8lld %12lld%s\n", c.name.c_str(), c.file.c_str(), static_cast<long long>(c.bytes),
                 static_cast<long long>(c.tensors), static_cast<long long>(c.parameters), c.used ? "" : "  (unknown, ignored)");
     bytes += c.bytes, tensors += c.tensors, params += c.parameters;
   }
-  std::printf("%-18s %-22s %10lld %8lld %12lld\n\n", "total", "", static_cast<long long>(bytes),
+  std::printf("%-19s %-23s %10lld %8lld %12lld\n\n", "total", "", static_cast<long long>(bytes),
               static_cast<long long>(tensors), static_cast<long long>(params));
   for (const auto& c : m.components())
-    std::printf("%-18s %s\n", c.name.c_str(), shorten(nlohmann::json::parse(c.config_json)).dump().c_str());
+    std::printf("%-19s %s\n", c.name.c_str(), shorten(nlohmann::json::parse(c.config_json)).dump().c_str());
   return 0;
 }
 
