@@ -1114,9 +1114,10 @@ void run_sampler(ContextImpl& c, const GenerateParams& p, const Mat& emb, const 
 
 void check_finite_motion(const Motion& out, const Model& model, const GenerateParams& p, bool control) {
   const double strength = p.strength ? *p.strength : model.defaults().control_strength;
-  BPC_CHECK(out.features.allFinite(), "the generated motion is not finite (NaN or infinity): guidance ",
-            model.guidance_for(p), control ? " or control strength " + std::to_string(strength) : std::string(),
-            " is too large for this model");
+  const double ag = model.autoguidance_for(p);
+  BPC_CHECK(out.features.allFinite(), "the generated motion is not finite (NaN or infinity): ",
+            ag > 0.0 ? "autoguidance " : "guidance ", ag > 0.0 ? ag : model.guidance_for(p),
+            control ? " or control strength " + std::to_string(strength) : std::string(), " is too large for this model");
 }
 
 // The seed of window k of a windowed generation: the generation's seed for window 0, then a SplitMix64 step.
