@@ -194,9 +194,9 @@ void tile(const Lhs& x, std::int64_t r0, const float* b, const float* bias, std:
 }
 #elif defined(__AVX2__) && defined(__FMA__)
 // rows x 16 tile (AVX2): as above with ymm registers; the bias and the edge columns through masked loads and
-// stores, GELU in registers. The K loop runs in avx2_k_loop on its own local copies of the accumulators: written inline in
-// tile(), GCC 12 kept the accumulator arrays in memory and stored all 12 of them on every k step (found in
-// its assembly), which capped the kernel at one FMA per cycle, half this ISA's rate.
+// stores, GELU in registers. The K loop runs in avx2_k_loop on its own local copies of the accumulators:
+// written inline in tile(), GCC 12 kept the accumulator arrays in memory and stored all 12 of them on every k
+// step (found in its assembly), which capped the kernel at one FMA per cycle, half this ISA's rate.
 inline __m256i avx2_lane_mask(int n) {  // lanes 0 .. n-1 set (n in 0..8)
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), lane);
@@ -308,7 +308,7 @@ struct Job {
         for (std::int64_t p = u0; p < u1; ++p) tile(rb, p);
       return;
     }
-    const std::int64_t group = std::max<std::int64_t>(1, kGroupBytes / (b.k * kPanel * 4));
+    const std::int64_t group = std::max<std::int64_t>(1, kGroupBytes / (std::max<std::int64_t>(1, b.k) * kPanel * 4));
     for (std::int64_t p0 = 0; p0 < np; p0 += group)
       for (std::int64_t rb = u0; rb < u1; ++rb)
         for (std::int64_t p = p0, p1 = std::min(np, p0 + group); p < p1; ++p) tile(rb, p);
