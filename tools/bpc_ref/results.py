@@ -286,11 +286,7 @@ class Results:
         if self.has["denoiser_ddpm"]:
             specs.append(("ddim", f"DDIM, {s['ddim_steps']} steps, CFG {s['ddim_guidance']:g}", "ddim", False))
         if self.has["denoiser_flow"]:
-            late = (f", CFG {s['flow_late_guidance']:g} for t <= {s['flow_late_t']:g}"
-                    if s.get("flow_late_t", 0) > 0 else "")  # late guidance (docs/pipeline.md)
-            guide = (f"autoguidance w {s['flow_autoguidance']:g}" if s.get("flow_autoguidance", 0) > 0
-                     else f"CFG {s['flow_guidance']:g}{late}")  # autoguidance replaces CFG (docs/pipeline.md)
-            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, {guide}", "flow", False))
+            specs.append(("flow", f"Flow, {s['flow_steps']} Euler steps, {flow_guidance_text(s)}", "flow", False))
             if self.has["controlnet_flow"] and self.has["phase_extractor"]:
                 specs.append(("flow_control", "Flow + phase control (real clip's phase)", "flow", True))
         self.rows1 = {}
@@ -623,9 +619,7 @@ class Results:
               f"{'s' if self.sampling['lcm_steps'] != 1 else ''} w "
               f"{self.sampling['lcm_guidance']:g}; DDIM {self.sampling['ddim_steps']} steps CFG "
               f"{self.sampling['ddim_guidance']:g}; flow {self.sampling['flow_steps']} Euler steps "
-              + (f"autoguidance w {self.sampling['flow_autoguidance']:g} (the guide backbone "
-                 "denoiser_flow_guide instead of CFG)" if self.sampling.get("flow_autoguidance", 0) > 0
-                 else f"CFG {self.sampling['flow_guidance']:g}")
+              + flow_guidance_text(self.sampling)
               + f"; ControlNet strength {self.sampling['control_strength']:g}. "
               "Phase control = the phase extractor's A, F, S, B of the real test clip the caption belongs to "
               "(C++ extractor on the clip's features).",
@@ -900,6 +894,15 @@ class Results:
                     f"{k}: {', '.join(v)}" for k, v in flat.items()) + ".**"
             out.append(line)
         return out
+
+
+def flow_guidance_text(s: dict) -> str:
+    """How model.json `sampling` s guides the flow sampler: "autoguidance w 3" (the guide backbone instead of CFG),
+    or "CFG 2.5", with ", CFG 8 for t <= 0.6" under late guidance (docs/pipeline.md)."""
+    if s.get("flow_autoguidance", 0) > 0:
+        return f"autoguidance w {s['flow_autoguidance']:g}"
+    late = f", CFG {s['flow_late_guidance']:g} for t <= {s['flow_late_t']:g}" if s.get("flow_late_t", 0) > 0 else ""
+    return f"CFG {s['flow_guidance']:g}{late}"
 
 
 def fig_label(key: str) -> str:
