@@ -352,6 +352,9 @@ bpc_generate_params bpc_generate_default_params(void) {
   p.steps = 0;
   p.guidance = -1.0;
   p.strength = -1.0;
+  p.late_guidance = -1.0;
+  p.late_guidance_t = -1.0;
+  p.autoguidance = -1.0;
   return p;
 }
 
@@ -409,6 +412,15 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
     p.guidance = c.guidance < 0 ? std::nullopt : std::optional<double>(c.guidance);
     if (std::isnan(c.strength)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: strength is NaN");
     p.strength = c.strength < 0 ? std::nullopt : std::optional<double>(c.strength);
+    // the flow sampler's guidance settings: < 0 = the model's default; the pipeline checks the rest
+    const std::pair<double, std::optional<double>*> flow_knobs[] = {
+        {c.late_guidance, &p.late_guidance}, {c.late_guidance_t, &p.late_guidance_t}, {c.autoguidance, &p.autoguidance}};
+    const char* const flow_names[] = {"late_guidance", "late_guidance_t", "autoguidance"};
+    for (int i = 0; i < 3; ++i) {
+      if (std::isnan(flow_knobs[i].first))
+        return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_generate: ") + flow_names[i] + " is NaN");
+      *flow_knobs[i].second = flow_knobs[i].first < 0 ? std::nullopt : std::optional<double>(flow_knobs[i].first);
+    }
     if (c.timeline) {
       p.embedding.resize(0, 0);
       p.text.clear();

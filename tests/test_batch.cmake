@@ -88,6 +88,28 @@ if(CMAKE_SCRIPT_MODE_FILE)
   if(NOT rc EQUAL 1 OR NOT err MATCHES "refusing to overwrite the input '[^']*jobs2.json' with the output .*--report")
     message(FATAL_ERROR "--report replacing the job file was not refused: ${err}")
   endif()
+  # the flow sampler's guidance keys reach the pipeline: late guidance off (t 0) is the plain sampler, byte for
+  # byte; on, it changes the motion; autoguidance needs a guide backbone (the test model has none); LCM refuses them
+  file(WRITE "${WORK}/jobs3.json" [=[
+{"defaults": {"text": "a person waves", "frames": 16, "sampler": "flow", "steps": 4},
+ "jobs": [{"out": "flow.npy"}, {"late_guidance": 6, "late_guidance_t": 0, "out": "late_off.npy"},
+          {"late_guidance": 6, "late_guidance_t": 0.6, "out": "late_on.npy"}, {"autoguidance": 2, "out": "ag.npy"},
+          {"sampler": "lcm", "autoguidance": 0, "out": "lcm_ag.npy"}]}
+]=])
+  execute_process(COMMAND "${CLI}" batch "${WORK}/jobs3.json" --out-dir "${WORK}/g" --model "${MODEL}"
+                  RESULT_VARIABLE rc ERROR_VARIABLE err)
+  message("$ bpc batch jobs3.json\n--- exit ${rc}\n--- stderr\n${err}")
+  if(NOT rc EQUAL 1 OR NOT err MATCHES "job 3: error: autoguidance 2: the model has no guide backbone"
+     OR NOT err MATCHES "job 4: error: autoguidance is a flow sampler setting \\(sampler lcm\\)"
+     OR NOT err MATCHES "5 jobs, 3 ok, 2 failed")
+    message(FATAL_ERROR "the guidance keys of jobs3.json were not checked as expected")
+  endif()
+  file(SHA256 "${WORK}/g/flow.npy" h_plain)
+  file(SHA256 "${WORK}/g/late_off.npy" h_off)
+  file(SHA256 "${WORK}/g/late_on.npy" h_on)
+  if(NOT h_plain STREQUAL h_off OR h_plain STREQUAL h_on)
+    message(FATAL_ERROR "late_guidance_t 0 must equal the plain flow sampler and 0.6 must not")
+  endif()
   file(READ "${WORK}/report.json" rep)
   if(CMAKE_VERSION VERSION_LESS 3.19)
     return()  # string(JSON) needs CMake 3.19

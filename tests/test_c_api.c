@@ -198,6 +198,52 @@ int main(void) {
   p.guidance = NAN;
   EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "guidance is NaN");
   p.guidance = -1;
+  /* The flow sampler's guidance settings reach the pipeline: < 0 = the model's default, refused for LCM and
+   * NaN; late guidance off (t 0) is the plain sampler bit for bit, on it changes the motion; autoguidance needs
+   * a guide backbone (the test model has none). */
+  CHECK(p.late_guidance < 0 && p.late_guidance_t < 0 && p.autoguidance < 0);
+  p.autoguidance = 0;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "autoguidance is a flow sampler setting (sampler lcm)");
+  p.autoguidance = -1;
+  p.late_guidance = 4;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "late guidance is a flow sampler setting");
+  p.late_guidance = NAN;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "late_guidance is NaN");
+  p.late_guidance = -1;
+  p.sampler = BPC_SAMPLER_FLOW;
+  p.steps = 4;
+  p.autoguidance = 2;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT,
+                "autoguidance 2: the model has no guide backbone (component denoiser_flow_guide)");
+  p.autoguidance = NAN;
+  EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "autoguidance is NaN");
+  p.autoguidance = 0; /* CFG, as the default */
+  {
+    const size_t n = (size_t)8 * 257;
+    float* plain = (float*)malloc(sizeof(float) * n);
+    float* late = (float*)malloc(sizeof(float) * n);
+    float diff = 0;
+    size_t i;
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES_NORM, plain, n), BPC_OK, NULL);
+    p.late_guidance = 6;
+    p.late_guidance_t = 0; /* off */
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES_NORM, late, n), BPC_OK, NULL);
+    CHECK(memcmp(plain, late, sizeof(float) * n) == 0);
+    p.late_guidance_t = 0.6;
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_OK, NULL);
+    EXPECT_STATUS(bpc_get_output(ctx, BPC_OUTPUT_FEATURES_NORM, late, n), BPC_OK, NULL);
+    for (i = 0; i < n; ++i) diff = fmaxf(diff, fabsf(late[i] - plain[i]));
+    CHECK(diff > 1e-4f);
+    p.late_guidance_t = 1.5;
+    EXPECT_STATUS(bpc_generate(ctx, &p), BPC_ERR_INVALID_ARGUMENT, "must be in [0, 1], got 1.5");
+    free(plain);
+    free(late);
+  }
+  p = bpc_generate_default_params();
+  p.text = "a person walks";
+  p.n_frames = 8;
   emb = (float*)calloc((size_t)info.text_dim, sizeof(float));
   EXPECT_STATUS(bpc_embed(ctx, "a person walks", emb, (size_t)info.text_dim), BPC_OK, NULL);
   EXPECT_STATUS(bpc_embed(ctx, "a person walks", emb, 2), BPC_ERR_BUFFER_TOO_SMALL, NULL);

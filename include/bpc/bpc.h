@@ -214,10 +214,18 @@ typedef struct bpc_generate_params {
    * must begin after it); its last latent tokens condition the first generated window. */
   const float* prefix_features;
   int prefix_frames;
+  /* Flow sampler only (docs/pipeline.md "Late guidance", "Autoguidance"); < 0 = the model's default. Another
+   * sampler with any of them >= 0 is an error (BPC_ERR_INVALID_ARGUMENT), as is NaN. */
+  double late_guidance;    /* the CFG scale of the low-noise steps, flow time t <= late_guidance_t */
+  double late_guidance_t;  /* where late guidance starts, 0 .. 1 (0 = off) */
+  double autoguidance;     /* w: guide the flow backbone with the model's weaker guide backbone instead of CFG
+                              (needs the denoiser_flow_guide component; 0 = CFG; exclusive with guidance and
+                              late guidance while > 0) */
 } bpc_generate_params;
 
-/* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength, no control, no
- * timeline, default overlap and transition. */
+/* Defaults: no text, 120 frames, seed 0, LCM, model-default steps / guidance / strength / late guidance /
+ * autoguidance, no control, no timeline, default overlap and transition. Start from these: a zeroed struct asks
+ * for guidance 0 and autoguidance 0. */
 BPC_API bpc_generate_params bpc_generate_default_params(void);
 
 /* Generates a motion into the context (replacing its last motion). */

@@ -4,7 +4,12 @@ should scale by ~s and its mean F by ~f, and the other parts' should stay (the i
 
     PYTHONPATH=tools /usr/bin/python3 -m bpc_ref.check_extractor --model data/model [--split test] [--clips 40]
 
-Prints a markdown table (median ratio over clips, per part and command) and writes it to --out when given.
+Two protocols: the same random clips for every part, and per part clips whose content moves it (results.FIG_CONTENTS:
+waves and gestures for the arms, locomotion for the legs and trunk; a part that stands still has no frequency to
+scale). Two frequency columns: the mean of the extractor's F, and the phase-advance rate of the part's strongest
+channel (control_metrics.phase_advance_hz, the closed-loop frequency measure of docs/results.md).
+
+Prints two markdown tables (median ratio over clips, per part and command) and writes them to --out when given.
 The model-free column is the part's root-relative joint-position std ratio (control_metrics-free: positions
 from features.recover_from_ric of the edited features, the extractor not involved).
 """
@@ -17,6 +22,7 @@ import numpy as np
 import torch
 
 from .augment import JointClip, PART_GROUPS, edit_clip
+from .control_metrics import phase_advance_hz
 from .features import recover_from_ric
 from .phase import PARTS, PhaseExtractor
 from .skeleton import load_skeleton
@@ -45,52 +51,86 @@ def part_std(feats, skel, part):
     return float(rel.std(0).sum())
 
 
+COMMANDS = [("A", 0.5), ("A", 1.5), ("F", 0.5), ("F", 1.5)]
+COLUMNS = ("extractor A ratio", "extractor F ratio", "phase-advance ratio", "other parts' A change (max)",
+           "part pose-std ratio (model-free)")
+
+
+def clip_sets(data, n_clips, seed=0):
+    """The two protocols' clips (longer than 2 s): 'any' = the same n_clips random clips for every part; 'moving'
+    = per part, n_clips random clips whose content moves it (results.FIG_CONTENTS)."""
+    from .results import FIG_CONTENTS
+    rng = random.Random(seed)
+    pool = [i for i in range(len(data)) if data.lengths[i] >= 48]
+    idx = rng.sample(pool, min(n_clips, len(pool)))
+    moving = {p: rng.sample(c, min(n_clips, len(c))) for p in PARTS
+              for c in [[i for i in pool if data.clips[i]["content"] in FIG_CONTENTS[p]]]}
+    return {"any": {p: idx for p in PARTS}, "moving": moving}
+
+
+def measure(ext, data, skel, clips_of):
+    """{(part, kind, value): [(A ratio, F ratio, phase-advance ratio, leak, model-free ratio) per clip]}."""
+    rows = {}
+    for i in sorted(set(i for v in clips_of.values() for i in v)):
+        raw = data.feats[i].numpy() * data.std + data.mean
+        clip = JointClip(raw, skel)
+        with torch.no_grad():
+            base = ext.extract(data.feats[i][None])
+        for part in [p for p in PARTS if i in clips_of[p]]:
+            k = PARTS.index(part)
+            for kind, value in COMMANDS:
+                feats, (s, e) = edit_clip(clip, part, kind, value)
+                x = torch.from_numpy(((feats - data.mean) / data.std).astype(np.float32))
+                with torch.no_grad():
+                    p = ext.extract(x[None])
+                b_a = base["A"][0, s:e].mean(0)  # [5, K] over the same original frames
+                b_f = base["F"][0, s:e].mean(0)
+                ratio_a = float(p["A"][0, :, k].mean() / b_a[k].mean())
+                ratio_f = float(p["F"][0, :, k].mean() / b_f[k].mean())
+                adv = phase_advance_hz(p["A"][0, :, k].numpy(), p["S"][0, :, k].numpy(), skel.fps)
+                adv_base = phase_advance_hz(base["A"][0, s:e, k].numpy(), base["S"][0, s:e, k].numpy(), skel.fps)
+                ratio_adv = adv / adv_base if adv_base > 0 else float("nan")
+                others = [j for j in range(len(PARTS)) if j != k]
+                leak_a = float((p["A"][0].mean(0)[others].mean(-1) / b_a[others].mean(-1)).sub(1).abs().max())
+                model_free = part_std(feats, skel, part) / part_std(raw[s:e], skel, part) if kind == "A" else float("nan")
+                rows.setdefault((part, kind, value), []).append((ratio_a, ratio_f, ratio_adv, leak_a, model_free))
+    return rows
+
+
+def table(rows):
+    lines = ["| part | command | clips | " + " | ".join(COLUMNS) + " |", "|---|---|---|" + "---|" * len(COLUMNS)]
+    for part in PARTS:
+        for kind, value in COMMANDS:
+            vals = np.array(rows[(part, kind, value)])
+            v = [float(np.median(c[np.isfinite(c)])) if np.isfinite(c).any() else float("nan") for c in vals.T]
+            lines.append("| %s | %s x %.1f | %d | %s |" % (part, kind, value, len(vals), " | ".join(
+                "-" if np.isnan(x) else "%.2f" % x for x in v)))
+    return "\n".join(lines)
+
+
 def run(args):
     torch.set_num_threads(args.threads)
     from .train import MotionData
     skel = load_skeleton()
     ext = load_extractor(args.model, args.checkpoint, args.config)
     data = MotionData(args.cache, args.split)
-    rng = random.Random(0)
-    # clips that move: longer than 2 s
-    pool = [i for i in range(len(data)) if data.lengths[i] >= 48]
-    idx = rng.sample(pool, min(args.clips, len(pool)))
-    commands = [("A", 0.5), ("A", 1.5), ("F", 0.5), ("F", 1.5)]
-    rows = {}
-    for i in idx:
-        raw = data.feats[i].numpy() * data.std + data.mean
-        clip = JointClip(raw, skel)
-        with torch.no_grad():
-            base = ext.extract(data.feats[i][None])
-        for part in PARTS:
-            for kind, value in commands:
-                feats, (s, e) = edit_clip(clip, part, kind, value)
-                x = torch.from_numpy(((feats - data.mean) / data.std).astype(np.float32))
-                with torch.no_grad():
-                    p = ext.extract(x[None])
-                k = PARTS.index(part)
-                b_a = base["A"][0, s:e].mean(0)  # [5, K] over the same original frames
-                b_f = base["F"][0, s:e].mean(0)
-                ratio_a = float(p["A"][0, :, k].mean() / b_a[k].mean())
-                ratio_f = float(p["F"][0, :, k].mean() / b_f[k].mean())
-                others = [j for j in range(len(PARTS)) if j != k]
-                leak_a = float((p["A"][0].mean(0)[others].mean(-1) / b_a[others].mean(-1)).sub(1).abs().max())
-                model_free = part_std(feats, skel, part) / part_std(raw[s:e], skel, part) if kind == "A" else float("nan")
-                rows.setdefault((part, kind, value), []).append((ratio_a, ratio_f, leak_a, model_free))
-    lines = ["| part | command | extractor A ratio | extractor F ratio | other parts' A change (max) | part pose-std ratio (model-free) |",
-             "|---|---|---|---|---|---|"]
-    for (part, kind, value), vals in rows.items():
-        v = np.median(np.array(vals), 0)
-        lines.append("| %s | %s x %.1f | %.2f | %.2f | %.2f | %s |" % (part, kind, value, v[0], v[1], v[2],
-                                                                      "-" if np.isnan(v[3]) else "%.2f" % v[3]))
-    text = "\n".join(lines)
+    sets = clip_sets(data, args.clips)
+    tables = {name: table(measure(ext, data, skel, clips_of)) for name, clips_of in sets.items()}
+    text = ("Medians over the clips of each row (longer than 2 s). **Any clip**: the same %d random clips for every "
+            "part (a part that stands still in a clip has no frequency to scale).\n\n%s\n\n**Clips that move the "
+            "part**: per part, %d random clips whose content moves it (waves and gestures for the arms, locomotion "
+            "for the legs and the trunk; `results.FIG_CONTENTS`).\n\n%s\n\nExtractor F = the mean of the part's F "
+            "over frames; phase advance = `control_metrics.phase_advance_hz` of its strongest channel (the "
+            "closed-loop frequency of docs/results.md); model-free = the part's root-relative joint-position std "
+            "(positions from the features, the extractor not involved)." % (
+                args.clips, tables["any"], args.clips, tables["moving"]))
     print(text)
     if args.out:
         with open(args.out, "w") as f:
             f.write("# Extractor check\n\nDoes the phase extractor measure what the edits command? "
-                    "(`python -m bpc_ref.check_extractor --model %s --split %s --clips %d`), medians over"
-                    " %d clips:\n\n%s\n" % (args.checkpoint or args.model, args.split, args.clips, len(idx), text))
-    return rows
+                    "(`python -m bpc_ref.check_extractor --model %s --split %s --clips %d`)\n\n%s\n" % (
+                        args.checkpoint or args.model, args.split, args.clips, text))
+    return tables
 
 
 def main(argv=None):

@@ -9,6 +9,8 @@
 //   frames     frames to generate (default: the control reference's length, else 120)
 //   seed       noise seed (default 0)
 //   sampler    "lcm" | "ddim" | "flow" (default "lcm"); steps, guidance: default = the model's
+//   late_guidance, late_guidance_t, autoguidance  flow only: as `bpc generate --late-guidance / --late-guidance-t /
+//              --autoguidance` (default: the model's)
 //   control    path to an UNNORMALISED features .npy [T, D] (the cache layout): its phase controls the
 //              generation (edited by "edits" in the control edit mode). Relative paths are relative to the job
 //              file's folder.
@@ -121,8 +123,9 @@ std::string npz_bytes(const std::vector<std::pair<std::string, std::string>>& en
 }
 
 // ---- jobs -----------------------------------------------------------------------------------------------
-const std::vector<std::string> kKeys = {"text", "frames", "seed", "sampler", "steps", "guidance", "control",
-                                        "edits", "edit_mode", "strength", "reconstruct", "out", "phase_out"};
+const std::vector<std::string> kKeys = {"text", "frames", "seed", "sampler", "steps", "guidance", "late_guidance",
+                                        "late_guidance_t", "autoguidance", "control", "edits", "edit_mode",
+                                        "strength", "reconstruct", "out", "phase_out"};
 
 std::string resolve(const fs::path& base, const std::string& p) {
   const fs::path q(p);
@@ -181,8 +184,11 @@ struct Batch {
   int run(const json& job, const fs::path& base, const fs::path& out_dir, int index, std::string& out_name) {
     BPC_CHECK(job.is_object(), "a job must be a JSON object, got ", job.type_name());
     for (auto it = job.begin(); it != job.end(); ++it)
-      BPC_CHECK(std::find(kKeys.begin(), kKeys.end(), it.key()) != kKeys.end(), "unknown key '", it.key(),
-                "' (known: text frames seed sampler steps guidance control edits edit_mode strength reconstruct out phase_out)");
+      if (std::find(kKeys.begin(), kKeys.end(), it.key()) == kKeys.end()) {
+        std::string known;
+        for (const auto& k : kKeys) known += (known.empty() ? "" : " ") + k;
+        BPC_CHECK(false, "unknown key '", it.key(), "' (known: ", known, ")");
+      }
     auto str = [&](const char* k) -> std::optional<std::string> {
       if (!job.contains(k)) return std::nullopt;
       BPC_CHECK(job[k].is_string(), "'", k, "' must be a string, got ", job[k].dump());
@@ -259,6 +265,9 @@ struct Batch {
       if (auto s = str("sampler")) p.sampler = bpc::sampler_kind_from_string(*s);
       if (auto s = integer("steps", 1, 100000)) p.steps = static_cast<int>(*s);
       if (auto g = num("guidance")) p.guidance = *g;
+      if (auto g = num("late_guidance")) p.late_guidance = *g;
+      if (auto g = num("late_guidance_t")) p.late_guidance_t = *g;
+      if (auto g = num("autoguidance")) p.autoguidance = *g;
       std::optional<int> frames;
       if (auto f = integer("frames", -1000000000LL, 1000000000LL)) frames = static_cast<int>(*f);
       std::vector<std::string> edits;
@@ -339,7 +348,8 @@ const char* kBatchUsage =
     "usage: bpc batch JOBS.json --out-dir DIR [--model DIR] [--report REPORT.json]\n"
     "  Runs every job of JOBS.json (a list, or {\"defaults\": {...}, \"jobs\": [...]}) in one process and writes\n"
     "  each result to DIR as float32 [T, D] unnormalised features (.npy). Job keys: text, frames, seed, sampler,\n"
-    "  steps, guidance, control (features .npy), edits (list), edit_mode (kinematic | control), strength,\n"
+    "  steps, guidance, late_guidance, late_guidance_t, autoguidance (flow), control (features .npy), edits (list),\n"
+    "  edit_mode (kinematic | control), strength,\n"
     "  reconstruct (features .npy), out,\n"
     "  phase_out (true or NAME.npz: A F S B [T, parts, K] of the output). A failed job is reported as\n"
     "  'job I: error: ...' and the others still run; exit status 1 when any job failed.\n";
