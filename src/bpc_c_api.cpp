@@ -408,18 +408,21 @@ bpc_status bpc_generate(bpc_context* ctx, const bpc_generate_params* params) {
     p.seed = c.seed;
     if (c.steps < 0) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: steps must be >= 0 (0 = default)");
     p.steps = c.steps;
-    if (std::isnan(c.guidance)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: guidance is NaN");
-    p.guidance = c.guidance < 0 ? std::nullopt : std::optional<double>(c.guidance);
-    if (std::isnan(c.strength)) return set_error(BPC_ERR_INVALID_ARGUMENT, "bpc_generate: strength is NaN");
-    p.strength = c.strength < 0 ? std::nullopt : std::optional<double>(c.strength);
-    // the flow sampler's guidance settings: < 0 = the model's default; the pipeline checks the rest
-    const std::pair<double, std::optional<double>*> flow_knobs[] = {
-        {c.late_guidance, &p.late_guidance}, {c.late_guidance_t, &p.late_guidance_t}, {c.autoguidance, &p.autoguidance}};
-    const char* const flow_names[] = {"late_guidance", "late_guidance_t", "autoguidance"};
-    for (int i = 0; i < 3; ++i) {
-      if (std::isnan(flow_knobs[i].first))
-        return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_generate: ") + flow_names[i] + " is NaN");
-      *flow_knobs[i].second = flow_knobs[i].first < 0 ? std::nullopt : std::optional<double>(flow_knobs[i].first);
+    // Optional settings: < 0 = the model's default, NaN is an error; the pipeline checks the rest (e.g. the
+    // flow-only ones under another sampler).
+    const struct {
+      double value;
+      const char* name;
+      std::optional<double>* field;
+    } optional_settings[] = {{c.guidance, "guidance", &p.guidance},
+                             {c.strength, "strength", &p.strength},
+                             {c.late_guidance, "late_guidance", &p.late_guidance},
+                             {c.late_guidance_t, "late_guidance_t", &p.late_guidance_t},
+                             {c.autoguidance, "autoguidance", &p.autoguidance}};
+    for (const auto& o : optional_settings) {
+      if (std::isnan(o.value))
+        return set_error(BPC_ERR_INVALID_ARGUMENT, std::string("bpc_generate: ") + o.name + " is NaN");
+      *o.field = o.value < 0 ? std::nullopt : std::optional<double>(o.value);
     }
     if (c.timeline) {
       p.embedding.resize(0, 0);

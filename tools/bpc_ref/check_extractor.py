@@ -21,7 +21,7 @@ import random
 import numpy as np
 import torch
 
-from .augment import JointClip, PART_GROUPS, edit_clip
+from .augment import JointClip, edit_clip
 from .control_metrics import phase_advance_hz
 from .features import recover_from_ric
 from .phase import PARTS, PhaseExtractor
